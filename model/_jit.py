@@ -17,4 +17,4 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 def kernel(fn: F) -> F:
     """Compile ``fn`` with numba (nopython, cached, releases the GIL)."""
-    return njit(cache=True, nogil=True)(fn)  # type: ignore[no-any-return]
+    return njit(cache=True, nogil=True)(fn)  # type: ignore[return-value]

@@ -21,12 +21,11 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import kernel
-
 from .plant import (
+    ig,
     iL_r,
     iL_theta,
     imu,
-    ig,
     iP,
     iQ,
     iR_al,

@@ -30,7 +30,7 @@ def derive():  # type: ignore[no-untyped-def]
     piv_l = cm + R * sp.Matrix([-P, Q])
     piv_r = cm + R * sp.Matrix([P, Q])
     # Global arm vectors: the left arm is the mirror image of the right (errata).
-    def arm_vec(phi, a, b, mirror):  # noqa: ANN001, ANN202
+    def arm_vec(phi, a, b, mirror):
         v = sp.Matrix([a * sp.cos(phi) + b * sp.sin(phi), a * sp.sin(phi) - b * sp.cos(phi)])
         return sp.Matrix([-v[0], v[1]]) if mirror else v
     arm_l = piv_l + arm_vec(phl, K_r, K_t, True)
@@ -80,7 +80,7 @@ def derive():  # type: ignore[no-untyped-def]
     eqs = [(sp.diff(sp.diff(T, qd[k]), t) - sp.diff(T, qf[k]) + sp.diff(V, qf[k])
             - Qgen[k]).subs(sub2) for k in range(n)]
     Mmat = sp.Matrix(n, n, lambda i, j: sp.diff(eqs[i], as_[j]))
-    rest = sp.Matrix([-eqs[i].subs({a: 0 for a in as_}) for i in range(n)])
+    rest = sp.Matrix([-eqs[i].subs(dict.fromkeys(as_, 0)) for i in range(n)])
     # Replace functions by plain symbols for lambdify.
     qs = sp.symbols("x y th phl phr tdl tdr")
     vs = sp.symbols("xd yd thd phld phrd tdld tdrd")
@@ -96,7 +96,7 @@ def derive():  # type: ignore[no-untyped-def]
     e_t_r = R * sp.Matrix([-sp.sin(beta_r), sp.cos(beta_r)])
     ex, ey = R * sp.Matrix([1, 0]), R * sp.Matrix([0, 1])
     grav = sp.Matrix([0, -g])
-    def sf(p):  # noqa: ANN001, ANN202
+    def sf(p):
         return sp.diff(p, t, 2) - grav
     acc = [sf(acc_l).dot(ex), sf(acc_l).dot(ey), sf(acc_r).dot(ex), sf(acc_r).dot(ey),
            sf(drum_l).dot(e_t_l), sf(drum_l).dot(e_r_l), sf(drum_r).dot(e_t_r),
