@@ -29,13 +29,18 @@ __all__ = [
     "ChassisParams",
     "CutterMotorParams",
     "CuttingParams",
+    "DrivesParams",
     "DrumParams",
     "EnvironmentParams",
+    "FaultParams",
+    "GeologyParams",
     "HaulageParams",
     "HydraulicsParams",
     "SeamParams",
     "SensorParams",
     "ShearerParams",
+    "ShiftParams",
+    "SimulationParams",
     "SkidParams",
     "StrainParams",
     "default_params_path",
@@ -247,6 +252,78 @@ class SensorParams(_Section):
         return self.inclinometer_density * math.sqrt(self.inclinometer_rate)
 
 
+# --- simulator-only sections (sim/); the estimator and calibration never read them ---
+
+
+@dataclass(frozen=True, slots=True)
+class SimulationParams(_Section):
+    """Integration and recording (sim/: step justified in :mod:`sim._kernels`)."""
+
+    step: float = _p(doc="fixed integration step [s]")
+    block: float = _p(doc="simulated time integrated per compiled call, then logged [s]")
+    start_epoch_s: float = _p("nonnegative", "log time of t = 0, UTC seconds since 1970")
+
+
+@dataclass(frozen=True, slots=True)
+class GeologyParams(_Section):
+    """The face the simulator cuts: pans, horizons, out-of-seam bands (physics.md)."""
+
+    grid_step: float = _p(doc="along-face resolution of horizons and hardness [m]")
+    pan_height: float = _p(doc="skid contact (pan top) above the mining floor [m]")
+    pan_length: float = _p(doc="conveyor pan length [m]")
+    pan_step_sd: float = _p("nonnegative", "vertical misalignment at pan joints, sd [m]")
+    floor_amplitude: float = _p("nonnegative", "floor undulation amplitude along the face [m]")
+    floor_wavelength: float = _p(doc="floor undulation wavelength [m]")
+    horizon_margin: float = _p("nonnegative", "coal left against roof and floor horizons [m]")
+    band_fraction_min: float = _p("fraction", "least face share with rock contact [-]")
+    band_fraction_max: float = _p("fraction", "largest face share with rock contact [-]")
+    band_depth_min: float = _p(doc="thinnest rock band reached by a drum [m]")
+    band_depth_max: float = _p(doc="thickest rock band reached by a drum [m]")
+    band_length_min: float = _p(doc="shortest band along the face [m]")
+    band_length_max: float = _p(doc="longest band along the face [m]")
+    band_taper: float = _p(doc="length over which a band's depth ramps in and out [m]")
+    sandstone_fraction: float = _p("fraction", "share of bands in sandstone (rest shale) [-]")
+
+
+@dataclass(frozen=True, slots=True)
+class DrivesParams(_Section):
+    """Drive-controller details the simulator needs beyond [cutter_motor] and [haulage]."""
+
+    haulage_accel: float = _p(doc="haulage speed reference ramp [m/s^2]")
+    load_control_lag: float = _p(doc="filter on the cutter load seen by load control [s]")
+    horizon_gain: float = _p(doc="horizon control: ram speed per arm angle error [1/s]")
+    brake_torque: float = _p(doc="cutter drive brake torque at the drum, drive off [N m]")
+    brake_speed: float = _p(doc="drum speed where the brake reaches full torque [rad/s]")
+
+
+@dataclass(frozen=True, slots=True)
+class FaultParams(_Section):
+    """Machine variation and faults: lost picks, wear, strain gains, contact labels."""
+
+    lost_pick_rate: float = _p("nonnegative", "lost picks per drum per 8 h shift [-]")
+    wear_energy: float = _p(doc="cutting energy that wears a drum's picks fully [J]")
+    strain_gain_sd: float = _p("nonnegative", "true over nominal strain gain, sd [-]")
+    strain_gain_max: float = _p("fraction", "largest deviation of a true strain gain [-]")
+    contact_min_depth: float = _p(doc="rock penetration that starts an out-of-seam event [m]")
+    contact_gap: float = _p(doc="rock-free time that ends an out-of-seam event [s]")
+
+
+@dataclass(frozen=True, slots=True)
+class ShiftParams(_Section):
+    """Structure of a production shift (physics.md "A shift", domain-facts 1.3)."""
+
+    duration: float = _p(doc="shift length [s]")
+    snake_length: float = _p(doc="sump-in snake length [m]")
+    turnaround_min: float = _p(doc="[s]")
+    turnaround_max: float = _p(doc="[s]")
+    stop_rate: float = _p("nonnegative", "unplanned stops per hour of cutting [1/h]")
+    stop_min: float = _p(doc="[s]")
+    stop_max: float = _p(doc="[s]")
+    break_start: float = _p("nonnegative", "crib break start into the shift [s]")
+    break_duration: float = _p("nonnegative", "[s]")
+    end_margin: float = _p(doc="least distance of the chassis CM from either face end [m]")
+
+
 _SECTIONS: dict[str, type[_Section]] = {
     "chassis": ChassisParams,
     "arm": ArmParams,
@@ -261,6 +338,11 @@ _SECTIONS: dict[str, type[_Section]] = {
     "hydraulics": HydraulicsParams,
     "skids": SkidParams,
     "sensors": SensorParams,
+    "simulation": SimulationParams,
+    "geology": GeologyParams,
+    "drives": DrivesParams,
+    "faults": FaultParams,
+    "shift": ShiftParams,
 }
 
 
@@ -283,6 +365,11 @@ class ShearerParams:
     hydraulics: HydraulicsParams
     skids: SkidParams
     sensors: SensorParams
+    simulation: SimulationParams
+    geology: GeologyParams
+    drives: DrivesParams
+    faults: FaultParams
+    shift: ShiftParams
     source: str = "<built-in>"
     digest: str = ""
 
