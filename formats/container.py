@@ -1,0 +1,346 @@
+"""The MCAP container writer: chunks, message indexes, statistics and summary.
+
+:class:`McapSink` writes the records that the MCAP spec's "indexed" layout needs::
+
+    Magic Header Schema* Channel* [Chunk MessageIndex]* Metadata* DataEnd
+    [Schema* Channel* Statistics ChunkIndex* MetadataIndex* SummaryOffset*] Footer Magic
+
+Schemas, channels and metadata are written outside chunks, as they are added, so a
+reader that scans a damaged file finds them without decompressing anything; they are
+repeated in the summary. Each channel has its own open chunk: a chunk holds messages of
+one channel only, which lets a reader skip chunks by channel from the chunk index and
+decode a chunk with one structured dtype. Memory stays bounded by
+``channels x chunk_size``: chunks are compressed and written (on one background thread,
+so that compression overlaps encoding) as soon as they fill up.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections import deque
+from collections.abc import Callable, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import BinaryIO, Literal
+
+import numpy as np
+import zstandard
+from numpy.typing import NDArray
+
+from formats import records as rec
+from formats.records import ChunkIndexRecord, Op, StatisticsRecord
+
+__all__ = ["Compression", "McapSink"]
+
+Compression = Literal["zstd", "none"]
+
+#: zstd level: 1 compresses our records nearly as well as 3 at twice the speed.
+ZSTD_LEVEL = 1
+#: Chunks compressed or being written at once (bounds memory when the disk is slow).
+MAX_PENDING = 4
+_U64_MAX = (1 << 64) - 1
+
+
+@dataclass
+class _OpenChunk:
+    """A channel's chunk being filled."""
+
+    buf: bytearray = field(default_factory=bytearray)
+    times: list[NDArray[np.uint64]] = field(default_factory=list)
+    offsets: list[NDArray[np.uint64]] = field(default_factory=list)
+    single_times: list[int] = field(default_factory=list)
+    single_offsets: list[int] = field(default_factory=list)
+    start_ns: int = _U64_MAX
+    end_ns: int = 0
+    count: int = 0
+
+    def take_singles(self) -> None:
+        if self.single_times:
+            self.times.append(np.array(self.single_times, dtype=np.uint64))
+            self.offsets.append(np.array(self.single_offsets, dtype=np.uint64))
+            self.single_times = []
+            self.single_offsets = []
+
+
+class McapSink:
+    """Writes one MCAP file to a binary stream.
+
+    Parameters
+    ----------
+    stream : binary file
+        Open for writing, positioned at 0. Written by a background thread until
+        :meth:`finish` or :meth:`abort` returns.
+    chunk_size : int
+        Uncompressed bytes after which a channel's chunk is closed.
+    compression : {"zstd", "none"}
+        Chunk compression.
+    profile : str
+        MCAP profile (``"ros2"``).
+    library : str
+        Writer identification for the Header record.
+    """
+
+    def __init__(
+        self,
+        stream: BinaryIO,
+        *,
+        chunk_size: int,
+        compression: Compression,
+        profile: str,
+        library: str,
+    ) -> None:
+        self._stream = stream
+        self._chunk_size = chunk_size
+        self._compression = compression
+        self._stats = StatisticsRecord()
+        self._schemas: list[bytes] = []
+        self._channels: list[bytes] = []
+        self._open: dict[int, _OpenChunk] = {}
+        self._chunk_indexes: list[ChunkIndexRecord] = []
+        self._metadata_indexes: list[tuple[int, int, str]] = []
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-writer")
+        self._pending: deque[Future[None]] = deque()
+        self._pos = 0  # file position, maintained by the worker
+        self._submit(self._write, rec.MAGIC + rec.header_record(profile, library))
+
+    # --- worker side -------------------------------------------------------------------
+
+    def _write(self, data: bytes | bytearray | memoryview) -> None:
+        self._stream.write(data)
+        self._pos += len(data)
+
+    def _submit(self, fn: Callable[..., None], *args: object) -> None:
+        while self._pending and (self._pending[0].done() or len(self._pending) >= MAX_PENDING):
+            self._pending.popleft().result()
+        self._pending.append(self._pool.submit(fn, *args))
+
+    def _write_chunk(
+        self,
+        channel_id: int,
+        data: bytearray,
+        times: NDArray[np.uint64],
+        offsets: NDArray[np.uint64],
+        span: tuple[int, int],
+    ) -> None:
+        start_ns, end_ns = span
+        crc = zlib.crc32(data)
+        if self._compression == "zstd":
+            compressed: bytes | bytearray = zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress(
+                data
+            )
+            name = "zstd"
+        else:
+            compressed, name = data, ""
+        chunk_offset = self._pos
+        self._write(
+            rec.chunk_record_head(
+                start_ns,
+                end_ns,
+                uncompressed_size=len(data),
+                crc=crc,
+                compression=name,
+                size=len(compressed),
+            )
+        )
+        self._write(compressed)
+        chunk_length = self._pos - chunk_offset
+        if len(times) > 1 and bool((times[1:] < times[:-1]).any()):
+            order = np.argsort(times, kind="stable")
+            times, offsets = times[order], offsets[order]
+        entries = np.empty((len(times), 2), dtype="<u8")
+        entries[:, 0] = times
+        entries[:, 1] = offsets
+        index_offset = self._pos
+        self._write(rec.message_index_head(channel_id, len(times)))
+        self._write(entries.tobytes())
+        self._chunk_indexes.append(
+            ChunkIndexRecord(
+                start_ns=start_ns,
+                end_ns=end_ns,
+                chunk_offset=chunk_offset,
+                chunk_length=chunk_length,
+                message_index_offsets={channel_id: index_offset},
+                message_index_length=self._pos - index_offset,
+                compression=name,
+                compressed_size=len(compressed),
+                uncompressed_size=len(data),
+            )
+        )
+
+    def _write_metadata(self, data: bytes, name: str) -> None:
+        offset = self._pos
+        self._write(data)
+        self._metadata_indexes.append((offset, len(data), name))
+
+    # --- caller side ---------------------------------------------------------------------
+
+    def add_schema(self, schema_id: int, name: str, encoding: str, data: bytes) -> None:
+        """Write a Schema record (ids are chosen by the caller, from 1)."""
+        record = rec.schema_record(schema_id, name, encoding, data)
+        self._schemas.append(record)
+        self._stats.schema_count += 1
+        self._submit(self._write, record)
+
+    def add_channel(
+        self,
+        channel_id: int,
+        schema_id: int,
+        topic: str,
+        encoding: str,
+        metadata: Mapping[str, str],
+    ) -> None:
+        """Write a Channel record."""
+        record = rec.channel_record(channel_id, schema_id, topic, encoding, metadata)
+        self._channels.append(record)
+        self._stats.channel_count += 1
+        self._stats.channel_message_counts.setdefault(channel_id, 0)
+        self._submit(self._write, record)
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Write a Metadata record."""
+        self._stats.metadata_count += 1
+        self._submit(self._write_metadata, rec.metadata_record(name, data), name)
+
+    def _chunk(self, channel_id: int) -> _OpenChunk:
+        chunk = self._open.get(channel_id)
+        if chunk is None:
+            chunk = self._open[channel_id] = _OpenChunk()
+        return chunk
+
+    def _count(self, channel_id: int, n: int, start_ns: int, end_ns: int) -> None:
+        stats = self._stats
+        if stats.message_count == 0:
+            stats.start_ns, stats.end_ns = start_ns, end_ns
+        else:
+            stats.start_ns = min(stats.start_ns, start_ns)
+            stats.end_ns = max(stats.end_ns, end_ns)
+        stats.message_count += n
+        stats.channel_message_counts[channel_id] = (
+            stats.channel_message_counts.get(channel_id, 0) + n
+        )
+
+    def add_message(
+        self, channel_id: int, log_time_ns: int, publish_time_ns: int, sequence: int, data: bytes
+    ) -> None:
+        """Add one Message record to the channel's chunk."""
+        chunk = self._chunk(channel_id)
+        chunk.single_times.append(log_time_ns)
+        chunk.single_offsets.append(len(chunk.buf))
+        chunk.buf += rec.RECORD_PREFIX.pack(Op.MESSAGE, rec.MESSAGE_HEAD.size + len(data))
+        chunk.buf += rec.MESSAGE_HEAD.pack(channel_id, sequence, log_time_ns, publish_time_ns)
+        chunk.buf += data
+        chunk.count += 1
+        chunk.start_ns = min(chunk.start_ns, log_time_ns)
+        chunk.end_ns = max(chunk.end_ns, log_time_ns)
+        self._count(channel_id, 1, log_time_ns, log_time_ns)
+        if len(chunk.buf) >= self._chunk_size:
+            self._close_chunk(channel_id)
+
+    def add_records(
+        self,
+        channel_id: int,
+        records: NDArray[np.uint8],
+        log_time_ns: NDArray[np.int64],
+        itemsize: int,
+    ) -> None:
+        """Add ``n`` equally long Message records of one channel (already encoded).
+
+        Parameters
+        ----------
+        channel_id : int
+            Their channel.
+        records : numpy.ndarray of uint8, shape (n * itemsize,)
+            The records, back to back.
+        log_time_ns : numpy.ndarray of int64, shape (n,)
+            Their log times.
+        itemsize : int
+            Size of one record.
+        """
+        n = len(log_time_ns)
+        times = log_time_ns.astype(np.uint64)
+        i = 0
+        while i < n:
+            chunk = self._chunk(channel_id)
+            room = (self._chunk_size - len(chunk.buf)) // itemsize
+            j = min(n, i + max(room, 1))
+            chunk.take_singles()
+            base = len(chunk.buf)
+            chunk.buf += records[i * itemsize : j * itemsize].data
+            chunk.offsets.append(
+                np.arange(j - i, dtype=np.uint64) * np.uint64(itemsize) + np.uint64(base)
+            )
+            block = times[i:j]
+            chunk.times.append(block)
+            lo, hi = int(block.min()), int(block.max())
+            chunk.count += j - i
+            chunk.start_ns = min(chunk.start_ns, lo)
+            chunk.end_ns = max(chunk.end_ns, hi)
+            self._count(channel_id, j - i, lo, hi)
+            if len(chunk.buf) >= self._chunk_size:
+                self._close_chunk(channel_id)
+            i = j
+
+    def _close_chunk(self, channel_id: int) -> None:
+        chunk = self._open.pop(channel_id, None)
+        if chunk is None or chunk.count == 0:
+            return
+        chunk.take_singles()
+        times = np.concatenate(chunk.times)
+        offsets = np.concatenate(chunk.offsets)
+        self._stats.chunk_count += 1
+        self._submit(
+            self._write_chunk,
+            channel_id,
+            chunk.buf,
+            times,
+            offsets,
+            (chunk.start_ns, chunk.end_ns),
+        )
+
+    def finish(self) -> None:
+        """Close every chunk, write the summary and footer, and wait for the worker."""
+        for channel_id in list(self._open):
+            self._close_chunk(channel_id)
+        self._submit(self._write_summary)
+        while self._pending:
+            self._pending.popleft().result()
+        self._pool.shutdown(wait=True)
+
+    def abort(self) -> None:
+        """Stop writing (the caller discards the file)."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pending.clear()
+
+    def _write_summary(self) -> None:
+        self._write(rec.data_end_record(0))
+        summary_start = self._pos
+        parts: list[bytes] = []
+        offsets: list[bytes] = []
+        position = summary_start
+
+        def group(op: Op, records: list[bytes]) -> None:
+            nonlocal position
+            if not records:
+                return
+            data = b"".join(records)
+            parts.append(data)
+            offsets.append(rec.summary_offset_record(op, position, len(data)))
+            position += len(data)
+
+        group(Op.SCHEMA, self._schemas)
+        group(Op.CHANNEL, self._channels)
+        group(Op.STATISTICS, [rec.statistics_record(self._stats)])
+        group(Op.CHUNK_INDEX, [rec.chunk_index_record(c) for c in self._chunk_indexes])
+        group(
+            Op.METADATA_INDEX,
+            [rec.metadata_index_record(o, n, name) for o, n, name in self._metadata_indexes],
+        )
+        summary_offset_start = position
+        summary = b"".join(parts) + b"".join(offsets)
+        footer_head = struct.pack(
+            "<BQQQ", Op.FOOTER, rec.FOOTER.size, summary_start, summary_offset_start
+        )
+        crc = zlib.crc32(footer_head, zlib.crc32(summary))
+        self._write(summary)
+        self._write(footer_head + struct.pack("<I", crc) + rec.MAGIC)

@@ -1,0 +1,741 @@
+"""Index of an MCAP file: from its summary, or by scanning its data section.
+
+:func:`build_index` opens a log, checks the magic bytes, and reads the summary (schemas,
+channels, statistics, chunk and metadata indexes). A file without a summary is scanned
+record by record -- chunk *headers* and message indexes only, decompressing a chunk only
+when nothing else tells which channels it holds. A damaged file (truncated, corrupt
+summary) raises, unless ``allow_damaged`` is set: then it is scanned too, up to the
+first damaged record, and the losses are recorded in a :class:`DamageTracker`.
+
+:func:`load_chunk` reads, decompresses and CRC-checks one chunk; :func:`walk_records`
+iterates the records inside it. Every offset and length read from the file is checked
+before use, so garbage ends in a :class:`~formats.errors.FormatError`.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+import threading
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO
+
+import zstandard
+
+from formats import records as rec
+from formats.damage import DamageTracker
+from formats.errors import (
+    CorruptChunkError,
+    CorruptLogError,
+    DamagedLogError,
+    LogIsDirectoryError,
+    LogNotFoundError,
+    LogUnreadableError,
+    NotMcapError,
+    TruncatedLogError,
+    UnsupportedLogError,
+)
+from formats.records import (
+    MAGIC,
+    RECORD_PREFIX,
+    ChannelRecord,
+    Op,
+    RecordError,
+    SchemaRecord,
+    StatisticsRecord,
+)
+
+__all__ = ["ChunkRef", "LogIndex", "build_index", "load_chunk", "open_log", "walk_records"]
+
+#: Largest uncompressed chunk accepted (a guard against garbage sizes).
+MAX_CHUNK_BYTES = 1 << 30
+#: Bytes read to parse a chunk header (fixed fields + a short compression name).
+_CHUNK_HEAD_READ = rec.CHUNK_HEAD.size + 4 + 64 + 8
+#: One zstd decompression context per thread (creating one costs more than a chunk).
+_local = threading.local()
+
+
+def _zstd() -> zstandard.ZstdDecompressor:
+    dctx: zstandard.ZstdDecompressor | None = getattr(_local, "zstd", None)
+    if dctx is None:
+        dctx = _local.zstd = zstandard.ZstdDecompressor()
+    return dctx
+
+
+@dataclass(slots=True)
+class ChunkRef:
+    """Where a chunk (or a run of messages outside chunks) lies, and what it holds.
+
+    Attributes
+    ----------
+    offset : int
+        File offset of the Chunk record (of the first Message record if ``inline``).
+    length : int
+        Length of the whole record (of the run of records if ``inline``).
+    start_ns, end_ns : int
+        Log time range of its messages.
+    compression : str
+        ``""``, ``"zstd"`` or ``"lz4"``.
+    uncompressed_size : int
+        Bytes of records once decompressed.
+    message_index_offsets : dict of int to int
+        Channel id -> file offset of its Message Index record (may be empty).
+    counts : dict of int to int or None
+        Channel id -> number of messages, where known.
+    inline : bool
+        True for Message records outside chunks (unchunked files).
+    """
+
+    offset: int
+    length: int
+    start_ns: int
+    end_ns: int
+    compression: str
+    uncompressed_size: int
+    message_index_offsets: dict[int, int] = field(default_factory=dict)
+    counts: dict[int, int] | None = None
+    inline: bool = False
+
+    def may_hold(self, channel_ids: set[int] | None) -> bool:
+        """False only if this chunk is known to hold none of ``channel_ids``."""
+        if channel_ids is None:
+            return True
+        if self.counts is not None:
+            return any(self.counts.get(c, 0) for c in channel_ids)
+        if self.message_index_offsets:
+            return any(c in self.message_index_offsets for c in channel_ids)
+        return True
+
+    def overlaps(self, start_ns: int | None, end_ns: int | None) -> bool:
+        """True if the chunk may hold messages with ``start_ns <= t < end_ns``."""
+        if start_ns is not None and self.end_ns < start_ns:
+            return False
+        return not (end_ns is not None and self.start_ns >= end_ns)
+
+
+@dataclass
+class LogIndex:
+    """What :func:`build_index` learnt about a log."""
+
+    path: Path
+    file_size: int
+    profile: str = ""
+    schemas: dict[int, SchemaRecord] = field(default_factory=dict)
+    channels: dict[int, ChannelRecord] = field(default_factory=dict)
+    chunks: list[ChunkRef] = field(default_factory=list)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)
+    time_range: tuple[int, int] = (0, 0)
+    has_summary: bool = False
+    damage: DamageTracker | None = None
+
+    def where(self, offset: int | None = None) -> str:
+        """``path`` (and ``at byte offset``) for messages."""
+        return f"{self.path}" if offset is None else f"{self.path}: at byte {offset}"
+
+
+def open_log(path: str | os.PathLike[str]) -> tuple[Path, BinaryIO, int]:
+    """Open a log for reading, with the errors of data.md's exit code 3.
+
+    Returns
+    -------
+    tuple
+        ``(path, binary file, size)``.
+
+    Raises
+    ------
+    LogNotFoundError, LogIsDirectoryError, LogUnreadableError, NotMcapError
+        If the file is missing, a directory, unreadable, or empty.
+    """
+    p = Path(os.fspath(path))
+    try:
+        st = p.stat()
+    except (FileNotFoundError, NotADirectoryError) as err:
+        raise LogNotFoundError(f"{p}: no such file") from err
+    except OSError as err:
+        raise LogUnreadableError(f"{p}: cannot be read: {err.strerror or err}") from err
+    if stat.S_ISDIR(st.st_mode):
+        inside = sorted(x.name for x in p.glob("*.mcap"))[:3]
+        hint = f" (it holds {', '.join(inside)})" if inside else ""
+        raise LogIsDirectoryError(f"{p}: is a directory, expected an MCAP file{hint}")
+    if not stat.S_ISREG(st.st_mode):
+        raise LogUnreadableError(f"{p}: is not a regular file")
+    if st.st_size == 0:
+        raise NotMcapError(f"{p}: is empty (0 bytes), expected an MCAP file")
+    try:
+        f = p.open("rb")
+    except OSError as err:
+        raise LogUnreadableError(f"{p}: cannot be opened: {err.strerror or err}") from err
+    return p, f, st.st_size
+
+
+def _op_name(op: int) -> str:
+    try:
+        return Op(op).name
+    except ValueError:
+        return f"opcode {op:#04x}"
+
+
+def _read_at(f: BinaryIO, offset: int, n: int) -> bytes:
+    f.seek(offset)
+    return f.read(n)
+
+
+class _Builder:
+    """Builds a :class:`LogIndex` (one use)."""
+
+    def __init__(self, path: Path, f: BinaryIO, size: int, allow_damaged: bool) -> None:
+        self.f = f
+        self.size = size
+        self.allow_damaged = allow_damaged
+        self.index = LogIndex(path, size)
+        self.damage = DamageTracker(str(path), size)
+        self.index.damage = self.damage
+        self.data_start = 8
+
+    # --- problems ----------------------------------------------------------------------
+
+    def truncated(
+        self,
+        offset: int,
+        what: str,
+        *,
+        bytes_lost: int = 0,
+        messages_lost: int = 0,
+        exact: bool = True,
+    ) -> None:
+        msg = f"{self.index.path}: truncated at byte {offset} of {self.size}: {what}"
+        if not self.allow_damaged:
+            raise TruncatedLogError(msg + "; open with allow_damaged=True to read the rest")
+        self.damage.truncated = True
+        self.damage.add(msg, bytes_lost=bytes_lost, messages_lost=messages_lost, exact=exact)
+
+    def corrupt(
+        self,
+        offset: int,
+        what: str,
+        err: Exception | None = None,
+        *,
+        bytes_lost: int = 0,
+        messages_lost: int = 0,
+        exact: bool = True,
+    ) -> None:
+        msg = f"{self.index.path}: corrupt at byte {offset}: {what}"
+        if not self.allow_damaged:
+            raise CorruptLogError(msg + "; open with allow_damaged=True to read the rest") from err
+        self.damage.add(msg, bytes_lost=bytes_lost, messages_lost=messages_lost, exact=exact)
+
+    # --- entry point ---------------------------------------------------------------------
+
+    def build(self) -> LogIndex:
+        head = _read_at(self.f, 0, 8)
+        if head != MAGIC:
+            if len(head) < 8 and MAGIC.startswith(head):
+                self.truncated(0, "the file ends inside the magic bytes", bytes_lost=len(head))
+                return self.index
+            if head[:5] == MAGIC[:5]:
+                raise UnsupportedLogError(
+                    f"{self.index.path}: MCAP major version {head[5:6]!r} is not supported"
+                    " (expected '0')"
+                )
+            raise NotMcapError(
+                f"{self.index.path}: not an MCAP file (starts with {head.hex(' ')},"
+                f" expected {MAGIC.hex(' ')})"
+            )
+        if not self.read_header():
+            return self.index
+        footer = self.read_footer()
+        if footer is not None:
+            summary_start, _summary_offset_start, crc = footer
+            if summary_start == 0:
+                self.scan(self.size - rec.FOOTER_RECORD_SIZE - 8, footer_ok=True)
+            elif not self.read_summary(summary_start, crc):
+                self.scan(summary_start, footer_ok=True)
+        else:
+            if not self.allow_damaged:
+                raise TruncatedLogError(
+                    f"{self.index.path}: truncated: the file ({self.size} bytes) does not end"
+                    " with an MCAP footer and magic (cut short, or never finished); open with"
+                    " allow_damaged=True to read the intact part"
+                )
+            self.scan(self.size, footer_ok=False)
+            if not self.damage.truncated:
+                self.truncated(
+                    self.size,
+                    "the summary or footer is cut; every data record is intact and the"
+                    " index was rebuilt by scanning",
+                )
+        self.finish()
+        return self.index
+
+    def read_header(self) -> bool:
+        prefix = _read_at(self.f, 8, 9)
+        if len(prefix) < 9:
+            self.truncated(8, "the file ends inside the Header record", bytes_lost=self.size - 8)
+            return False
+        op, length = RECORD_PREFIX.unpack(prefix)
+        if op != Op.HEADER:
+            self.corrupt(
+                8,
+                f"expected the Header record (opcode 0x01), found opcode {op:#04x}",
+                bytes_lost=self.size - 8,
+            )
+            return False
+        if 17 + length > self.size:
+            self.truncated(8, "the file ends inside the Header record", bytes_lost=self.size - 8)
+            return False
+        content = _read_at(self.f, 17, length)
+        try:
+            c = rec.Cursor(content, 0, len(content))
+            self.index.profile = c.string()
+            c.string()
+        except RecordError as err:
+            self.corrupt(8, f"malformed Header record: {err}", err, bytes_lost=self.size - 8)
+            return False
+        self.data_start = 17 + length
+        return True
+
+    def read_footer(self) -> tuple[int, int, int] | None:
+        """``(summary_start, summary_offset_start, crc)``, or None if the file is cut."""
+        tail_len = rec.FOOTER_RECORD_SIZE + 8
+        if self.size < self.data_start + tail_len:
+            return None
+        tail = _read_at(self.f, self.size - tail_len, tail_len)
+        if tail[-8:] != MAGIC:
+            return None
+        op, length = RECORD_PREFIX.unpack_from(tail, 0)
+        if op != Op.FOOTER or length != rec.FOOTER.size:
+            return None
+        summary_start, summary_offset_start, crc = rec.FOOTER.unpack_from(tail, 9)
+        return summary_start, summary_offset_start, crc
+
+    # --- summary -------------------------------------------------------------------------
+
+    def read_summary(self, summary_start: int, crc: int) -> bool:
+        """Read the summary; False (after recording why) if it cannot be used."""
+        footer_offset = self.size - rec.FOOTER_RECORD_SIZE - 8
+        if not self.data_start <= summary_start <= footer_offset:
+            self.corrupt(footer_offset, f"footer points to a summary at byte {summary_start}")
+            return False
+        data = _read_at(self.f, summary_start, footer_offset - summary_start)
+        if crc:
+            footer_head = _read_at(self.f, footer_offset, 1 + 8 + 8 + 8)
+            actual = zlib.crc32(footer_head, zlib.crc32(data))
+            if actual != crc:
+                self.corrupt(summary_start, f"summary CRC {actual:#010x} != {crc:#010x}")
+                return False
+        schemas: dict[int, SchemaRecord] = {}
+        channels: dict[int, ChannelRecord] = {}
+        stats: StatisticsRecord | None = None
+        chunks: list[ChunkRef] = []
+        meta_index: list[tuple[int, int, str]] = []
+        pos = 0
+        try:
+            while pos < len(data):
+                if pos + 9 > len(data):
+                    raise RecordError("summary ends inside a record")
+                op, length = RECORD_PREFIX.unpack_from(data, pos)
+                start, end = pos + 9, pos + 9 + length
+                if end > len(data):
+                    raise RecordError(f"summary record of {length} bytes overruns the summary")
+                if op == Op.SCHEMA:
+                    s = rec.parse_schema(data, start, end)
+                    schemas[s.id] = s
+                elif op == Op.CHANNEL:
+                    c = rec.parse_channel(data, start, end)
+                    channels[c.id] = c
+                elif op == Op.STATISTICS:
+                    stats = rec.parse_statistics(data, start, end)
+                elif op == Op.CHUNK_INDEX:
+                    ci = rec.parse_chunk_index(data, start, end)
+                    chunks.append(
+                        ChunkRef(
+                            ci.chunk_offset,
+                            ci.chunk_length,
+                            ci.start_ns,
+                            ci.end_ns,
+                            ci.compression,
+                            ci.uncompressed_size,
+                            dict(ci.message_index_offsets),
+                        )
+                    )
+                elif op == Op.METADATA_INDEX:
+                    meta_index.append(rec.parse_metadata_index(data, start, end))
+                pos = end
+        except RecordError as err:
+            self.corrupt(summary_start + pos, f"malformed summary: {err}", err)
+            return False
+        for ch in chunks:
+            bad = ch.offset < self.data_start or ch.offset + ch.length > summary_start
+            bad = bad or any(
+                not ch.offset + ch.length <= o < summary_start
+                for o in ch.message_index_offsets.values()
+            )
+            if bad:
+                self.corrupt(
+                    summary_start,
+                    f"chunk index points outside the data section"
+                    f" (chunk at byte {ch.offset}, {ch.length} bytes)",
+                )
+                return False
+        referenced = set(stats.channel_message_counts) if stats else set()
+        for ch in chunks:
+            referenced.update(ch.message_index_offsets)
+        missing_channels = referenced - set(channels)
+        if (stats is None and not chunks) or missing_channels:
+            return False  # not damage: summary incomplete; scan instead
+        if stats is not None and stats.message_count and not chunks:
+            return False  # messages outside chunks: scan
+        idx = self.index
+        idx.has_summary = True
+        idx.schemas, idx.channels = schemas, channels
+        idx.chunks = sorted(chunks, key=lambda c: c.offset)
+        if stats is not None:
+            idx.counts = {k: v for k, v in stats.channel_message_counts.items() if k in channels}
+            if stats.message_count:
+                idx.time_range = (stats.start_ns, stats.end_ns)
+        else:
+            self.count_from_message_indexes(idx.chunks)
+        for offset, length, name in meta_index:
+            self.read_metadata_at(offset, length, name, summary_start)
+        return True
+
+    def count_from_message_indexes(self, chunks: list[ChunkRef]) -> None:
+        for ch in chunks:
+            counts: dict[int, int] = {}
+            for channel_id, offset in ch.message_index_offsets.items():
+                head = _read_at(self.f, offset, 15)
+                try:
+                    if len(head) < 15:
+                        raise RecordError("the file ends inside it")
+                    op, length = RECORD_PREFIX.unpack_from(head, 0)
+                    if op != Op.MESSAGE_INDEX:
+                        raise RecordError(f"opcode {op:#04x} where a message index should be")
+                    got, n = rec.parse_message_index_head(head, 9, 9 + length)
+                except RecordError as err:
+                    self.corrupt(offset, f"malformed message index: {err}", err)
+                    continue
+                if got == channel_id:
+                    counts[channel_id] = n
+            if counts:
+                ch.counts = counts
+
+    def read_metadata_at(self, offset: int, length: int, name: str, limit: int) -> None:
+        if not self.data_start <= offset or offset + length > limit or length < 9:
+            self.corrupt(offset, f"metadata index for {name!r} points outside the data section")
+            return
+        data = _read_at(self.f, offset, length)
+        try:
+            op, content = RECORD_PREFIX.unpack_from(data, 0)
+            if op != Op.METADATA or 9 + content != length:
+                raise RecordError(f"no Metadata record at byte {offset}")
+            got_name, values = rec.parse_metadata(data, 9, length)
+        except RecordError as err:
+            self.corrupt(offset, f"malformed metadata {name!r}: {err}", err)
+            return
+        self.index.metadata[got_name] = values
+
+    # --- scanning ------------------------------------------------------------------------
+
+    def scan(self, limit: int, *, footer_ok: bool) -> None:
+        """Walk the data section record by record, from the Header to ``limit``."""
+        idx = self.index
+        idx.has_summary = False
+        idx.schemas, idx.channels, idx.chunks, idx.metadata = {}, {}, [], {}
+        idx.counts, idx.time_range = {}, (0, 0)
+        pos = self.data_start
+        last_chunk: ChunkRef | None = None
+        inline: ChunkRef | None = None
+        f = self.f
+
+        def stop(offset: int, what: str, head: bytes = b"") -> None:
+            lost = self.size - offset
+            est, exact = self.estimate_lost(head)
+            if footer_ok:
+                self.corrupt(offset, what, bytes_lost=lost, messages_lost=est)
+            else:
+                self.truncated(offset, what, bytes_lost=lost, messages_lost=est, exact=exact)
+
+        while True:
+            if pos >= limit:
+                if not footer_ok:
+                    # Cut exactly between records: nothing of the data is damaged, but
+                    # the summary and footer are missing.
+                    self.truncated(pos, "the file ends before its Data End record")
+                break
+            prefix = _read_at(f, pos, 9)
+            if len(prefix) < 9 or pos + 9 > limit:
+                stop(pos, "the file ends inside a record header")
+                break
+            op, length = RECORD_PREFIX.unpack(prefix)
+            start, end = pos + 9, pos + 9 + length
+            if end > limit:
+                head = _read_at(f, start, min(length, _CHUNK_HEAD_READ)) if op == Op.CHUNK else b""
+                stop(pos, f"{_op_name(op)} record of {length} bytes runs past the end", head)
+                break
+            if op != Op.MESSAGE:
+                inline = None
+            try:
+                if op == Op.CHUNK:
+                    head = _read_at(f, start, min(length, _CHUNK_HEAD_READ))
+                    hdr = rec.parse_chunk_header(head, 0, length)
+                    last_chunk = ChunkRef(
+                        pos,
+                        end - pos,
+                        hdr.start_ns,
+                        hdr.end_ns,
+                        hdr.compression,
+                        hdr.uncompressed_size,
+                    )
+                    idx.chunks.append(last_chunk)
+                elif op == Op.MESSAGE_INDEX:
+                    head = _read_at(f, start, 6)
+                    channel_id, n = rec.parse_message_index_head(head, 0, length)
+                    if last_chunk is not None:
+                        last_chunk.message_index_offsets[channel_id] = pos
+                        if last_chunk.counts is None:
+                            last_chunk.counts = {}
+                        last_chunk.counts[channel_id] = n
+                elif op in (Op.SCHEMA, Op.CHANNEL, Op.METADATA):
+                    content = _read_at(f, start, length)
+                    if op == Op.SCHEMA:
+                        s = rec.parse_schema(content, 0, length)
+                        idx.schemas[s.id] = s
+                    elif op == Op.CHANNEL:
+                        c = rec.parse_channel(content, 0, length)
+                        idx.channels[c.id] = c
+                    else:
+                        name, values = rec.parse_metadata(content, 0, length)
+                        idx.metadata[name] = values
+                    last_chunk = None
+                elif op == Op.MESSAGE:
+                    head = _read_at(f, start, rec.MESSAGE_HEAD.size)
+                    if length < rec.MESSAGE_HEAD.size:
+                        raise RecordError(f"Message record of {length} bytes is too short")
+                    channel_id, _seq, log_time, _pub = rec.MESSAGE_HEAD.unpack(head)
+                    if inline is None:
+                        inline = ChunkRef(pos, 0, log_time, log_time, "", 0, counts={}, inline=True)
+                        idx.chunks.append(inline)
+                    inline.length = end - inline.offset
+                    inline.uncompressed_size = inline.length
+                    inline.start_ns = min(inline.start_ns, log_time)
+                    inline.end_ns = max(inline.end_ns, log_time)
+                    assert inline.counts is not None
+                    inline.counts[channel_id] = inline.counts.get(channel_id, 0) + 1
+                    last_chunk = None
+                elif op in (Op.DATA_END, Op.FOOTER):
+                    break
+                elif op == Op.HEADER:
+                    raise RecordError("a second Header record")
+                else:
+                    last_chunk = None
+            except RecordError as err:
+                stop(pos, f"malformed {_op_name(op)} record: {err}")
+                break
+            pos = end
+
+    def estimate_lost(self, chunk_head: bytes) -> tuple[int, bool]:
+        """Messages in a cut chunk (from its header), estimated from intact chunks."""
+        if not chunk_head:
+            return 0, True
+        try:
+            c = rec.Cursor(chunk_head, 0, len(chunk_head))
+            c.u64()
+            c.u64()
+            usize = c.u64()
+        except RecordError:
+            return 0, False
+        messages = sum(sum(ch.counts.values()) for ch in self.index.chunks if ch.counts)
+        size = sum(ch.uncompressed_size for ch in self.index.chunks if ch.counts)
+        per_message = size / messages if messages else 100.0
+        return round(min(usize, MAX_CHUNK_BYTES) / per_message), False
+
+    # --- after the summary or the scan -----------------------------------------------------
+
+    def finish(self) -> None:
+        idx = self.index
+        if not idx.has_summary:
+            for chunk in idx.chunks:
+                known = chunk.counts is not None and set(chunk.counts) <= set(idx.channels)
+                if not known:
+                    self.inspect(chunk)
+            # Drop chunks known to hold nothing (or lost while inspecting them).
+            idx.chunks = [c for c in idx.chunks if c.counts is None or any(c.counts.values())]
+            counts: dict[int, int] = {}
+            for chunk in idx.chunks:
+                for k, v in (chunk.counts or {}).items():
+                    counts[k] = counts.get(k, 0) + v
+            idx.counts = {k: v for k, v in counts.items() if k in idx.channels}
+            with_messages = [c for c in idx.chunks if c.counts and any(c.counts.values())]
+            if with_messages:
+                idx.time_range = (
+                    min(c.start_ns for c in with_messages),
+                    max(c.end_ns for c in with_messages),
+                )
+        for channel_id in idx.channels:
+            idx.counts.setdefault(channel_id, 0)
+
+    def inspect(self, chunk: ChunkRef) -> None:
+        """Decompress a chunk to learn its channels (and definitions inside it)."""
+        try:
+            data = load_chunk(self.f, chunk, self.index)
+        except DamagedLogError as err:
+            if not self.allow_damaged:
+                raise
+            self.damage.add(
+                str(err),
+                key=("chunk", chunk.offset),
+                bytes_lost=chunk.length,
+                chunks_lost=1,
+                messages_lost=self.estimate_chunk(chunk),
+                exact=False,
+            )
+            chunk.counts = {}
+            return
+        counts: dict[int, int] = {}
+        where = f"{self.index.path}: chunk at byte {chunk.offset}"
+        try:
+            for op, start, end in walk_records(data, where):
+                if op == Op.MESSAGE:
+                    if end - start < rec.MESSAGE_HEAD.size:
+                        raise CorruptChunkError(f"{where}: Message record too short")
+                    channel_id = int.from_bytes(data[start : start + 2], "little")
+                    counts[channel_id] = counts.get(channel_id, 0) + 1
+                elif op == Op.SCHEMA:
+                    s = rec.parse_schema(data, start, end)
+                    self.index.schemas.setdefault(s.id, s)
+                elif op == Op.CHANNEL:
+                    c = rec.parse_channel(data, start, end)
+                    self.index.channels.setdefault(c.id, c)
+        except (CorruptChunkError, RecordError) as err:
+            if not self.allow_damaged:
+                raise CorruptChunkError(f"{where}: {err}") from err
+            self.damage.add(
+                f"{where}: {err}",
+                key=("chunk", chunk.offset),
+                bytes_lost=chunk.length,
+                chunks_lost=1,
+                messages_lost=self.estimate_chunk(chunk),
+                exact=False,
+            )
+            chunk.counts = {}
+            return
+        chunk.counts = counts
+
+    def estimate_chunk(self, chunk: ChunkRef) -> int:
+        messages = sum(sum(c.counts.values()) for c in self.index.chunks if c.counts)
+        size = sum(c.uncompressed_size for c in self.index.chunks if c.counts)
+        per_message = size / messages if messages else 100.0
+        return round(min(chunk.uncompressed_size, MAX_CHUNK_BYTES) / per_message)
+
+
+def build_index(path: Path, f: BinaryIO, size: int, allow_damaged: bool) -> LogIndex:
+    """Index an opened log (see the module docstring).
+
+    Raises
+    ------
+    NotMcapError, UnsupportedLogError
+        Bad magic bytes or MCAP version.
+    TruncatedLogError, CorruptLogError, CorruptChunkError
+        If damaged and not ``allow_damaged``.
+    """
+    return _Builder(path, f, size, allow_damaged).build()
+
+
+def load_chunk(f: BinaryIO, chunk: ChunkRef, index: LogIndex) -> bytes:
+    """Read a chunk's records: decompressed and CRC-checked (or inline records as is).
+
+    Raises
+    ------
+    CorruptChunkError
+        If the record is not where the index says, does not decompress, or fails its
+        CRC.
+    UnsupportedLogError
+        If the compression is lz4 and the ``lz4`` package is missing.
+    """
+    where = f"{index.path}: chunk at byte {chunk.offset}"
+    raw = _read_at(f, chunk.offset, chunk.length)
+    if len(raw) != chunk.length:
+        raise CorruptChunkError(f"{where}: only {len(raw)} of its {chunk.length} bytes exist")
+    if chunk.inline:
+        return raw
+    try:
+        if len(raw) < RECORD_PREFIX.size:
+            raise RecordError(f"{len(raw)} bytes cannot hold a Chunk record")
+        op, length = RECORD_PREFIX.unpack_from(raw, 0)
+        if op != Op.CHUNK or 9 + length != chunk.length:
+            raise RecordError(
+                f"expected a Chunk record of {chunk.length} bytes, found opcode"
+                f" {op:#04x} of {9 + length}"
+            )
+        hdr = rec.parse_chunk_header(raw, 9, chunk.length)
+    except RecordError as err:
+        raise CorruptChunkError(f"{where}: {err}") from err
+    compressed = memoryview(raw)[hdr.records_offset : hdr.records_offset + hdr.records_size]
+    usize = hdr.uncompressed_size
+    if usize > MAX_CHUNK_BYTES:
+        raise CorruptChunkError(
+            f"{where}: declares {usize} uncompressed bytes (limit {MAX_CHUNK_BYTES})"
+        )
+    data: bytes
+    if hdr.compression == "":
+        data = bytes(compressed)
+    elif hdr.compression == "zstd":
+        try:
+            declared = zstandard.frame_content_size(compressed)
+            if declared not in (-1, usize):
+                raise CorruptChunkError(
+                    f"{where}: zstd frame holds {declared} bytes, the chunk declares {usize}"
+                )
+            data = _zstd().decompress(compressed, max_output_size=usize)
+        except zstandard.ZstdError as err:
+            raise CorruptChunkError(f"{where}: zstd data does not decompress: {err}") from err
+    elif hdr.compression == "lz4":
+        try:
+            import lz4.frame  # type: ignore[import-not-found]  # noqa: PLC0415 - optional
+        except ImportError as err:
+            raise UnsupportedLogError(f"{where}: lz4 chunks need the lz4 package") from err
+        try:
+            data = lz4.frame.decompress(bytes(compressed))
+        except (RuntimeError, ValueError) as err:  # what lz4 raises on bad data
+            raise CorruptChunkError(f"{where}: lz4 data does not decompress: {err}") from err
+    else:
+        raise CorruptChunkError(f"{where}: unknown compression {hdr.compression!r}")
+    if len(data) != usize:
+        raise CorruptChunkError(f"{where}: decompressed to {len(data)} bytes, expected {usize}")
+    if hdr.uncompressed_crc:
+        actual = zlib.crc32(data)
+        if actual != hdr.uncompressed_crc:
+            raise CorruptChunkError(
+                f"{where}: CRC mismatch (computed {actual:#010x}, stored"
+                f" {hdr.uncompressed_crc:#010x})"
+            )
+    return data
+
+
+def walk_records(data: bytes | memoryview, where: str) -> Iterator[tuple[int, int, int]]:
+    """Iterate ``(opcode, content start, content end)`` over back-to-back records.
+
+    Raises
+    ------
+    CorruptChunkError
+        If a record runs past the end of ``data``.
+    """
+    n = len(data)
+    pos = 0
+    unpack = RECORD_PREFIX.unpack_from
+    while pos < n:
+        if pos + 9 > n:
+            raise CorruptChunkError(f"{where}: a record header is cut at byte {pos} of {n}")
+        op, length = unpack(data, pos)
+        start = pos + 9
+        end = start + length
+        if end > n:
+            raise CorruptChunkError(
+                f"{where}: record at byte {pos} runs {end - n} bytes past the end"
+            )
+        yield op, start, end
+        pos = end

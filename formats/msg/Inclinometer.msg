@@ -1,0 +1,3 @@
+# Chassis inclinometer (20 Hz).
+std_msgs/Header header
+float64 pitch_rad  # theta_z, counter-clockwise positive [rad]

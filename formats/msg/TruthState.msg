@@ -1,0 +1,17 @@
+# Simulator ground truth (200 Hz): generalised coordinates and the plant state x_p of Eq. (1).
+std_msgs/Header header
+float64 x            # chassis CM, global horizontal [m]
+float64 y            # chassis CM, global vertical [m]
+float64 theta_z      # chassis pitch [rad]
+float64 beta_l       # left arm angle, chassis-local [rad]
+float64 beta_r       # right arm angle, chassis-local [rad]
+float64 theta_dl     # left drum angle [rad]
+float64 theta_dr     # right drum angle [rad]
+float64 x_dot        # [m/s]
+float64 y_dot        # [m/s]
+float64 theta_z_dot  # [rad/s]
+float64 phi_l_dot    # beta_l_dot - theta_z_dot [rad/s]
+float64 phi_r_dot    # beta_r_dot + theta_z_dot [rad/s]
+float64 theta_dl_dot # [rad/s]
+float64 theta_dr_dot # [rad/s]
+float64 face_position_m  # true position along the face [m]

@@ -1,0 +1,146 @@
+"""``recover``: write a repaired copy of what is intact in a damaged log.
+
+In the spirit of ``mcap recover``: the source is read with ``allow_damaged=True``
+(scanning it when its summary is missing or unusable); every intact chunk's messages,
+every schema, channel and metadata record is written to a new, complete MCAP file with
+chunk and message indexes, statistics and summary. Payloads are copied byte for byte
+(nothing is decoded), so the copy holds exactly the intact messages. The source is
+never modified.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from formats.atomic import AtomicOutput
+from formats.columnar import BODY_OFFSET
+from formats.container import McapSink
+from formats.damage import DamageReport
+from formats.errors import CorruptChunkError, UnwritableOutputError, WriterUsageError
+from formats.index import walk_records
+from formats.reader import LogReader
+from formats.records import MESSAGE_HEAD, Op
+from formats.writer import LIBRARY
+
+__all__ = ["recover"]
+
+
+def _uniform(data: bytes, channel_id: int) -> tuple[int, np.ndarray] | None:
+    """``(record size, log times)`` if ``data`` is equal Message records of one channel."""
+    u8 = np.frombuffer(data, np.uint8)
+    if len(u8) < BODY_OFFSET or u8[0] != Op.MESSAGE:
+        return None
+    itemsize = 9 + int(u8[1:9].view("<u8")[0])
+    if itemsize < BODY_OFFSET or len(u8) % itemsize:
+        return None
+    recs = u8.reshape(-1, itemsize)
+    if not (recs[:, 0] == Op.MESSAGE).all():
+        return None
+    lengths = recs[:, 1:9].copy().view("<u8")[:, 0]
+    channels = recs[:, 9:11].copy().view("<u2")[:, 0]
+    if not ((lengths == itemsize - 9).all() and (channels == channel_id).all()):
+        return None
+    times = recs[:, 15:23].copy().view("<u8")[:, 0].astype(np.int64)
+    return itemsize, times
+
+
+def recover(
+    src: str | os.PathLike[str], dst: str | os.PathLike[str], *, overwrite: bool = False
+) -> DamageReport:
+    """Write the readable part of the log ``src`` to ``dst`` as a valid MCAP file.
+
+    Parameters
+    ----------
+    src : str or os.PathLike
+        The (possibly damaged) log. Not modified.
+    dst : str or os.PathLike
+        The repaired copy, written atomically.
+    overwrite : bool, default False
+        Replace an existing ``dst``.
+
+    Returns
+    -------
+    DamageReport
+        What was lost (``report.damaged`` is False for an intact source).
+
+    Raises
+    ------
+    LogNotFoundError, NotMcapError, ...
+        If ``src`` cannot be opened as MCAP at all.
+    OutputExistsError, UnwritableOutputError
+        If ``dst`` exists (and not ``overwrite``) or cannot be written.
+    WriterUsageError
+        If ``dst`` is ``src``.
+    """
+    reader = LogReader(src, allow_damaged=True)
+    if os.path.exists(dst) and os.path.samefile(src, dst):
+        raise WriterUsageError(f"{dst}: recover() cannot write over its source")
+    index = reader._index  # the package's own reader: internal access is intended
+    out = AtomicOutput(dst, overwrite=overwrite)
+    try:
+        sink = McapSink(
+            out.file,
+            chunk_size=1 << 20,
+            compression="zstd",
+            profile=index.profile,
+            library=LIBRARY + " (recover)",
+        )
+        try:
+            _copy(reader, sink)
+        except BaseException:
+            sink.abort()
+            raise
+        sink.finish()
+    except OSError as err:
+        out.discard()
+        raise UnwritableOutputError(f"{dst}: writing the recovered log failed: {err}") from err
+    except BaseException:
+        out.discard()
+        raise
+    out.commit()
+    return reader._damage.snapshot()
+
+
+def _copy(reader: LogReader, sink: McapSink) -> None:
+    index = reader._index
+    for schema in sorted(index.schemas.values(), key=lambda s: s.id):
+        sink.add_schema(schema.id, schema.name, schema.encoding, schema.data)
+    for channel in sorted(index.channels.values(), key=lambda c: c.id):
+        sink.add_channel(
+            channel.id, channel.schema_id, channel.topic, channel.message_encoding, channel.metadata
+        )
+    for name, values in index.metadata.items():
+        sink.add_metadata(name, values)
+    known = set(index.channels)
+    chunks = sorted(index.chunks, key=lambda c: c.offset)
+    for chunk, data in reader._loaded(chunks):
+        if data is None:
+            continue
+        counts = chunk.counts or {}
+        single = next(iter(counts)) if len(counts) == 1 else None
+        if single is not None and single in known and not chunk.inline:
+            uniform = _uniform(data, single)
+            if uniform is not None:
+                itemsize, times = uniform
+                sink.add_records(single, np.frombuffer(data, np.uint8), times, itemsize)
+                continue
+        where = f"{index.path}: chunk at byte {chunk.offset}"
+        try:
+            records = list(walk_records(data, where))
+        except CorruptChunkError as err:
+            reader._lost(chunk, err)
+            continue
+        for op, start, end in records:
+            if op != Op.MESSAGE or end - start < MESSAGE_HEAD.size:
+                continue
+            channel_id, seq, log_time, publish_time = MESSAGE_HEAD.unpack_from(data, start)
+            if channel_id not in known:
+                reader._damage.add(
+                    f"{where}: message on undefined channel {channel_id} dropped", messages_lost=1
+                )
+                continue
+            sink.add_message(
+                channel_id, log_time, publish_time, seq, data[start + MESSAGE_HEAD.size : end]
+            )
