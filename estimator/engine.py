@@ -1,0 +1,252 @@
+"""The estimator engine: forward EKF and offline smoother over chunks of a log.
+
+Memory does not grow with the log: the forward pass keeps one checkpoint of the state
+and covariance every ``segment`` steps (on disk, in a temporary memory map); the
+smoother walks the segments backwards, re-running the filter over each one to recover
+the priors it needs, then applies the modified Bryson-Frazier recursion
+(:func:`estimator._kernels.run_backward`). The cost is about two filter passes plus the
+backward recursion.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import chi2
+
+from model.params import ShearerParams
+from model.plant import FORCE_NAMES, N_STATE
+from model.shaping import FORCE_DRUM, ShapingDesign
+
+from . import _kernels as K
+from .noise import EkfNoise, kind_sd
+from .problem import GROUPS, Grid, Problem
+
+__all__ = ["ChunkOutput", "Engine"]
+
+#: Scale of the state (the covariance is kept for x / d): 1 mm/s for velocities, 1 kN
+#: (kN m) for the force states.
+VELOCITY_SCALE = 1e-3
+FORCE_SCALE = 1e3
+MAX_ROWS = 24
+
+ProgressFn = Callable[[float, float], None]
+
+
+@dataclass(slots=True)
+class ChunkOutput:
+    """Per-step results of steps ``[k0, k1)``."""
+
+    k0: int
+    k1: int
+    forces: np.ndarray      # (N, 8)
+    sigma: np.ndarray       # (N, 8)
+    nis: np.ndarray         # (N,)
+    rows: np.ndarray        # (N,) measurement rows used
+    gated: np.ndarray       # (N,) bitmask of gated channel groups
+    face_m: np.ndarray      # (N,)
+    drum_theta: np.ndarray  # (N, 2)
+
+
+class Engine:
+    """Augmented-state EKF for one parameter set, shaping design and noise model."""
+
+    def __init__(self, params: ShearerParams, design: ShapingDesign, noise: EkfNoise,
+                 grid: Grid, strain_gains: Sequence[float], *, segment: int = 256,
+                 gating: bool = True) -> None:
+        self.params = params
+        self.design = design
+        self.noise = noise
+        self.grid = grid
+        self.segment = segment
+        self.pv = params.plant_vector()
+        force_of, order_of, kind_of, _ = design.layout()
+        self.force_of = force_of.astype(np.int64)
+        self.order_of = order_of.astype(np.int64)
+        self.kind_of = kind_of.astype(np.int64)
+        self.drum_of = np.array(FORCE_DRUM, dtype=np.int64)
+        self.n_f = design.n_states
+        self.n = N_STATE + self.n_f
+        self.d = np.concatenate([np.full(N_STATE, VELOCITY_SCALE), np.full(self.n_f, FORCE_SCALE)])
+        step = np.array(noise.step_density) ** 2
+        harm = np.array(noise.harmonic_density) ** 2
+        self.q_f = np.where(self.kind_of == 0, step[self.force_of], harm[self.force_of])
+        # Plant process noise: the known inputs are measured with noise (0.5-1 % of full
+        # scale, sampled at their rate), which enters as process noise through G; plus a
+        # small density for the paper model's omissions.
+        s = params.sensors
+        self.u_density = np.array([
+            s.haulage_force_sd ** 2 / s.haulage_rate, s.haulage_force_sd ** 2 / s.haulage_rate,
+            s.drive_torque_sd ** 2 / s.cutter_rate, s.drive_torque_sd ** 2 / s.cutter_rate,
+            s.cylinder_moment_sd ** 2 / s.hydraulics_rate,
+            s.cylinder_moment_sd ** 2 / s.hydraulics_rate])
+        self.kind_sd = kind_sd(params)
+        # variance of one sample of each known input (enters the innovation covariance)
+        self.u_var = np.array([s.haulage_force_sd, s.haulage_force_sd, s.drive_torque_sd,
+                               s.drive_torque_sd, s.cylinder_moment_sd,
+                               s.cylinder_moment_sd]) ** 2
+        self.strain_gain = np.array([float(g) for g in strain_gains])
+        kinds = np.full((len(GROUPS), 3), -1, dtype=np.int64)
+        nk = np.zeros(len(GROUPS), dtype=np.int64)
+        for g, spec in enumerate(GROUPS):
+            kinds[g, : len(spec.kinds)] = spec.kinds
+            nk[g] = len(spec.kinds)
+        self.group_kinds = kinds
+        self.group_nk = nk
+        self.gate = np.array([np.inf] + [float(chi2.isf(noise.gate_probability, m))
+                                         if gating else np.inf
+                                         for m in range(1, MAX_ROWS + 1)])
+        self.gated_count = np.zeros(len(GROUPS), dtype=np.int64)
+        self._init_state()
+
+    # -- state ------------------------------------------------------------------------
+    def _init_state(self) -> None:
+        self.xs = np.zeros(self.n)
+        sig_p = np.array([0.2, 0.05, 0.02, 0.05, 0.05, 1.0, 1.0]) / VELOCITY_SCALE
+        typical = np.array([4e5, 4e5, 1e5, 1e5, 1e5, 1e5, 1.5e5, 1.5e5])
+        sig_f = np.where(self.kind_of == 0, typical[self.force_of],
+                         0.3 * typical[self.force_of]) / FORCE_SCALE
+        self.Ppp = np.diag(sig_p ** 2)
+        self.Ppf = np.zeros((N_STATE, self.n_f))
+        self.Pff = np.diag(sig_f ** 2)
+        self.first = True
+
+    def _Qc_p(self, theta_p: np.ndarray, s_f: float) -> np.ndarray:
+        from model import plant
+
+        _, _, G = plant.state_jacobians(np.zeros(N_STATE), theta_p, self.pv, s_f, False)
+        Q = (G * self.u_density) @ G.T
+        Q += np.eye(N_STATE) * self.noise.plant_accel_density ** 2
+        return Q
+
+    # -- kernels ------------------------------------------------------------------------
+    def _run(self, prob: Problem, a: int, b: int, out: ChunkOutput, store: dict | None,
+             first: bool) -> None:
+        """Filter steps [a, b) (absolute) of ``prob`` in place on the engine state."""
+        i0, i1 = a - prob.k0, b - prob.k0
+        n_st = b - a
+        if store is None:
+            st = _empty_store(self.n, self.n_f)
+            do_store = False
+        else:
+            st = store
+            do_store = True
+        mid = (i0 + i1) // 2
+        Qc = self._Qc_p(prob.theta_p[mid], float(prob.s_f[mid]))
+        ptr = prob.step_ptr[i0: i1 + 1]
+        o0, o1 = int(ptr[0]), int(ptr[-1])
+        oy = out.forces[i0 - (out.k0 - prob.k0):]
+        K.run_filter(
+            0, n_st, first, self.xs, self.Ppp, self.Ppf, self.Pff, self.d, self.grid.dt,
+            prob.theta_p[i0:i1], prob.s_f[i0:i1], prob.u_mid[i0:i1], prob.u_k[i0:i1],
+            prob.drum_theta[i0:i1], prob.drum_omega[i0:i1], self.pv,
+            self.force_of, self.order_of, self.kind_of, self.drum_of, self.q_f, Qc,
+            ptr - o0, prob.obs_group[o0:o1], prob.obs_tau[o0:o1], prob.obs_z[o0:o1],
+            self.group_kinds, self.group_nk, self.kind_sd, self.strain_gain, self.gate,
+            self.u_var, prob.u_rate[i0:i1],
+            oy, out.sigma[i0 - (out.k0 - prob.k0):], out.nis[i0 - (out.k0 - prob.k0):],
+            out.rows[i0 - (out.k0 - prob.k0):], out.gated[i0 - (out.k0 - prob.k0):],
+            self.gated_count, do_store,
+            st["x"], st["Ppp"], st["Ppf"], st["Pff"], st["Sp"], st["Sf"], st["W"],
+            st["Hw"], st["e"], st["m"], st["hf"],
+        )
+
+    def _new_output(self, prob: Problem) -> ChunkOutput:
+        N = prob.n
+        return ChunkOutput(prob.k0, prob.k1, np.zeros((N, 8)), np.zeros((N, 8)),
+                           np.zeros(N), np.zeros(N, dtype=np.int64),
+                           np.zeros(N, dtype=np.int64), prob.face_m.copy(),
+                           prob.drum_theta.copy())
+
+    def filter(self, chunks: Iterator[Problem]) -> Iterator[ChunkOutput]:
+        """The causal filter: yields one output per chunk, in order."""
+        for prob in chunks:
+            out = self._new_output(prob)
+            self._run(prob, prob.k0, prob.k1, out, None, self.first)
+            self.first = False
+            yield out
+
+    def smooth(self, chunk_at: Callable[[int], Problem], n_chunks: int,
+               progress: ProgressFn | None = None) -> Iterator[tuple[ChunkOutput, ChunkOutput]]:
+        """Filter forwards, then smooth backwards.
+
+        ``chunk_at(i)`` must return the same problem every time it is called. Yields
+        ``(filtered, smoothed)`` per chunk in *reverse* order.
+        """
+        seg = self.segment
+        with tempfile.TemporaryDirectory(prefix="shearer-smoother-") as tmp:
+            ckpts: list[tuple[int, bool, Path]] = []
+            filtered: list[Path] = []
+            total = 2.0 * n_chunks
+            for c in range(n_chunks):
+                prob = chunk_at(c)
+                out = self._new_output(prob)
+                for a in range(prob.k0, prob.k1, seg):
+                    b = min(a + seg, prob.k1)
+                    path = Path(tmp) / f"ckpt{len(ckpts)}.npz"
+                    np.savez(path, xs=self.xs, Ppp=self.Ppp, Ppf=self.Ppf, Pff=self.Pff)
+                    ckpts.append((a, self.first, path))
+                    self._run(prob, a, b, out, None, self.first)
+                    self.first = False
+                fpath = Path(tmp) / f"filtered{c}.npz"
+                _save_output(fpath, out)
+                filtered.append(fpath)
+                if progress:
+                    progress(c + 1, total)
+            lam = np.zeros(self.n)
+            Lam = np.zeros((self.n, self.n))
+            store = _empty_store(self.n, self.n_f, seg)
+            gated_forward = self.gated_count.copy()
+            for c in range(n_chunks - 1, -1, -1):
+                prob = chunk_at(c)
+                smoothed = self._new_output(prob)
+                scratch = self._new_output(prob)
+                segs = [ck for ck in ckpts if prob.k0 <= ck[0] < prob.k1]
+                for a, first, path in reversed(segs):
+                    b = min(a + seg, prob.k1)
+                    ck = np.load(path)
+                    self.xs, self.Ppp = ck["xs"].copy(), ck["Ppp"].copy()
+                    self.Ppf, self.Pff = ck["Ppf"].copy(), ck["Pff"].copy()
+                    self._run(prob, a, b, scratch, store, first)
+                    i0 = a - prob.k0
+                    K.run_backward(b - a, i0, lam, Lam, self.d, self.force_of,
+                                   store["x"], store["Ppp"], store["Ppf"], store["Pff"],
+                                   store["Sp"], store["Sf"], store["W"], store["Hw"],
+                                   store["e"], store["m"], store["hf"],
+                                   smoothed.forces, smoothed.sigma)
+                smoothed.nis[:] = scratch.nis
+                smoothed.rows[:] = scratch.rows
+                smoothed.gated[:] = scratch.gated
+                if progress:
+                    progress(2 * n_chunks - c, total)
+                yield _load_output(filtered[c]), smoothed
+            self.gated_count[:] = gated_forward
+
+
+def _empty_store(n: int, n_f: int, length: int = 1) -> dict[str, np.ndarray]:
+    return {
+        "x": np.zeros((length, n)), "Ppp": np.zeros((length, N_STATE, N_STATE)),
+        "Ppf": np.zeros((length, N_STATE, n_f)), "Pff": np.zeros((length, n_f, n_f)),
+        "Sp": np.zeros((length, N_STATE, N_STATE)), "Sf": np.zeros((length, N_STATE, n_f)),
+        "W": np.zeros((length, n, MAX_ROWS)), "Hw": np.zeros((length, MAX_ROWS, n)),
+        "e": np.zeros((length, MAX_ROWS)), "m": np.zeros(length, dtype=np.int64),
+        "hf": np.zeros((length, n_f)),
+    }
+
+
+def _save_output(path: Path, out: ChunkOutput) -> None:
+    np.savez(path, k0=out.k0, k1=out.k1, forces=out.forces, sigma=out.sigma, nis=out.nis,
+             rows=out.rows, gated=out.gated, face_m=out.face_m, drum_theta=out.drum_theta)
+
+
+def _load_output(path: Path) -> ChunkOutput:
+    z = np.load(path)
+    return ChunkOutput(int(z["k0"]), int(z["k1"]), z["forces"], z["sigma"], z["nis"],
+                       z["rows"], z["gated"], z["face_m"], z["drum_theta"])
+
+
+FORCE_COLUMNS = FORCE_NAMES

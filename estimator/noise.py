@@ -1,0 +1,68 @@
+r"""Noise model of the estimator: measurement noise from the sensor specification,
+process noise of the shaping filters tuned once (see :data:`DEFAULT_TUNING`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from model.params import ShearerParams
+from model.plant import FORCE_NAMES
+
+__all__ = ["DEFAULT_TUNING", "EkfNoise", "kind_sd"]
+
+
+@dataclass(frozen=True, slots=True)
+class EkfNoise:
+    r"""Process-noise densities of the shaping filters and the plant.
+
+    Attributes
+    ----------
+    step_density : per force, random-walk density of the step state [N/sqrt(s)] (N m for
+        torques). :math:`q = \sigma^2` per second.
+    harmonic_density : per force, random-walk density of each Fourier coefficient.
+    plant_accel_density : density of unmodelled generalised accelerations
+        [m/s^2/sqrt(Hz) for translation, rad/s^2/sqrt(Hz) for rotation], covering the
+        paper model's omissions (the haulage masses' velocity terms).
+    gate_probability : a channel group's update is rejected when its NIS exceeds the
+        chi-square quantile of this tail probability.
+    """
+
+    step_density: tuple[float, ...]
+    harmonic_density: tuple[float, ...]
+    plant_accel_density: float = 1e-3
+    gate_probability: float = 1e-9
+
+    def __post_init__(self) -> None:
+        for name in ("step_density", "harmonic_density"):
+            v = getattr(self, name)
+            if len(v) != len(FORCE_NAMES) or any(not (x > 0 and math.isfinite(x)) for x in v):
+                raise ValueError(f"EkfNoise.{name} needs {len(FORCE_NAMES)} positive values")
+        if not 0 < self.gate_probability < 0.5:
+            raise ValueError("EkfNoise.gate_probability must lie in (0, 0.5)")
+
+
+#: Tuned once on the `plain-coal` scenario with seed 1 (never on evaluation seeds):
+#: densities of the order of the force changes per second seen in steady cutting.
+DEFAULT_TUNING = EkfNoise(
+    step_density=(2.0e3, 2.0e3, 1.0e3, 1.0e3, 1.0e3, 1.0e3, 1.0e3, 1.0e3),
+    harmonic_density=(1.0e3, 1.0e3, 5.0e2, 5.0e2, 5.0e2, 5.0e2, 5.0e2, 5.0e2),
+)
+
+
+def kind_sd(params: ShearerParams) -> np.ndarray:
+    """Standard deviation of one sample of each measurement kind (MEASUREMENT_NAMES order).
+
+    Strain rows are in strain (not microstrain) units.
+    """
+    s = params.sensors
+    return np.array([
+        s.haulage_speed_sd, s.ins_velocity_sd, s.gyro_sd, s.gyro_sd, s.gyro_sd,
+        s.drum_speed_sd, s.drum_speed_sd,
+        s.strain_sd * 1e-6, s.strain_sd * 1e-6, s.strain_sd * 1e-6,
+        s.accel_sd, s.accel_sd, s.accel_sd, s.accel_sd,
+        s.accel_sd, s.accel_sd, s.accel_sd, s.accel_sd,
+    ])

@@ -1,0 +1,195 @@
+"""Sensor data of a span of the log, arranged on the estimator's step grid.
+
+The estimator steps on a fixed grid ``t_k = t0 + k dt``. Each sample of a measurement
+channel joins the step nearest to it (``|tau| <= dt/2``) and is modelled at its own time
+offset ``tau`` (see :mod:`estimator._kernels`). Known inputs ``u`` and the orientations
+``theta_p`` are interpolated to the step times and the step midpoints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["GROUPS", "INPUT_FIELDS", "Grid", "GroupSpec", "Problem", "SensorSpan", "build_problem"]
+
+#: Sensor data as read from a log: topic -> field -> array, each with "log_time_ns".
+SensorSpan = Mapping[str, Mapping[str, np.ndarray]]
+
+
+@dataclass(frozen=True, slots=True)
+class GroupSpec:
+    """A measurement channel: its topic, row kinds (MEASUREMENT_NAMES indices), fields."""
+
+    topic: str
+    kinds: tuple[int, ...]
+    fields: tuple[str, ...]
+    scale: float = 1.0   # multiplies the raw values (microstrain -> strain)
+
+
+GROUPS: tuple[GroupSpec, ...] = (
+    GroupSpec("/imu/chassis_left", (2, 10, 11),
+              ("angular_velocity.z", "linear_acceleration.x", "linear_acceleration.y")),
+    GroupSpec("/imu/chassis_right", (2, 12, 13),
+              ("angular_velocity.z", "linear_acceleration.x", "linear_acceleration.y")),
+    GroupSpec("/imu/arm_left", (3, 14, 15),
+              ("angular_velocity.z", "linear_acceleration.x", "linear_acceleration.y")),
+    GroupSpec("/imu/arm_right", (4, 16, 17),
+              ("angular_velocity.z", "linear_acceleration.x", "linear_acceleration.y")),
+    GroupSpec("/ins/velocity", (1,), ("vertical_m_s",)),
+    GroupSpec("/haulage", (0,), ("speed_m_s",)),
+    GroupSpec("/cutter", (5, 6), ("speed_left_rad_s", "speed_right_rad_s")),
+    GroupSpec("/strain", (7, 8, 9),
+              ("chassis_microstrain", "arm_left_microstrain", "arm_right_microstrain"), 1e-6),
+)
+
+#: Known inputs and parameters: (topic, field) for u = [F_hl, F_hr, T_dl, T_dr, M_rl, M_rr],
+#: theta_p = [theta_z, beta_l, beta_r], drum angles and speeds, haulage speed.
+INPUT_FIELDS: dict[str, tuple[str, str]] = {
+    "F_hl": ("/haulage", "force_left_n"),
+    "F_hr": ("/haulage", "force_right_n"),
+    "T_dl": ("/cutter", "torque_left_nm"),
+    "T_dr": ("/cutter", "torque_right_nm"),
+    "M_rl": ("/hydraulics", "moment_left_nm"),
+    "M_rr": ("/hydraulics", "moment_right_nm"),
+    "theta_z": ("/inclinometer", "pitch_rad"),
+    "beta_l": ("/hydraulics", "arm_angle_left_rad"),
+    "beta_r": ("/hydraulics", "arm_angle_right_rad"),
+    "theta_dl": ("/cutter", "angle_left_rad"),
+    "theta_dr": ("/cutter", "angle_right_rad"),
+    "omega_l": ("/cutter", "speed_left_rad_s"),
+    "omega_r": ("/cutter", "speed_right_rad_s"),
+    "d_dot": ("/haulage", "speed_m_s"),
+    "face_m": ("/haulage", "face_position_m"),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Grid:
+    """The step grid: ``t_k = t0_ns + k * dt`` for ``k in [0, n_steps)``."""
+
+    t0_ns: int
+    dt: float
+    n_steps: int
+
+    def time_ns(self, k: np.ndarray) -> np.ndarray:
+        return self.t0_ns + np.round(np.asarray(k) * self.dt * 1e9).astype(np.int64)
+
+
+@dataclass(slots=True)
+class Problem:
+    """Arrays of steps ``[k0, k1)`` in the layout the kernels take."""
+
+    k0: int
+    k1: int
+    theta_p: np.ndarray      # (N, 3)
+    s_f: np.ndarray          # (N,)
+    u_mid: np.ndarray        # (N, 6) at t_k + dt/2
+    u_k: np.ndarray          # (N, 6) at t_k
+    u_rate: np.ndarray       # (N, 6) slope of u around t_k [unit/s]
+    drum_theta: np.ndarray   # (N, 2) unwrapped
+    drum_omega: np.ndarray   # (N, 2)
+    face_m: np.ndarray       # (N,)
+    step_ptr: np.ndarray     # (N + 1,) into the observation arrays (relative to k0)
+    obs_group: np.ndarray    # (n_obs,)
+    obs_tau: np.ndarray      # (n_obs,) seconds
+    obs_z: np.ndarray        # (n_obs, 3)
+    dropped_nan: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return self.k1 - self.k0
+
+
+def _interp(t: np.ndarray, tt: np.ndarray, vv: np.ndarray) -> np.ndarray:
+    ok = np.isfinite(vv)
+    if not ok.all():
+        tt, vv = tt[ok], vv[ok]
+    if tt.size == 0:
+        return np.full(t.shape, np.nan)
+    return np.interp(t, tt, vv)
+
+
+def unwrap_angle(angle: np.ndarray) -> np.ndarray:
+    """Unwrap a drum angle sampled fast enough (< pi per sample)."""
+    ok = np.isfinite(angle)
+    out = np.full(angle.shape, np.nan)
+    out[ok] = np.unwrap(angle[ok])
+    return out
+
+
+def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
+                  stiction_speed: float) -> Problem:
+    """Arrange a span of sensor data for steps ``[k0, k1)``.
+
+    ``span`` must hold every sample of the measurement channels with times in
+    ``[t_k0 - dt/2, t_k1 - dt/2)`` and input samples around that window (for
+    interpolation). Samples with a NaN or infinite value are dropped and counted.
+    """
+    N = k1 - k0
+    k = np.arange(k0, k1)
+    t_rel = k * grid.dt                              # seconds since t0
+    t_mid = t_rel + 0.5 * grid.dt
+
+    def input_at(name: str, t: np.ndarray) -> np.ndarray:
+        topic, fld = INPUT_FIELDS[name]
+        cols = span[topic]
+        tt = (cols["log_time_ns"] - grid.t0_ns) * 1e-9
+        vv = np.asarray(cols[fld], dtype=np.float64)
+        if name in ("theta_dl", "theta_dr"):
+            vv = unwrap_angle(vv)
+        return _interp(t, tt, vv)
+
+    u_names = ("F_hl", "F_hr", "T_dl", "T_dr", "M_rl", "M_rr")
+    u_mid = np.column_stack([input_at(nm, t_mid) for nm in u_names])
+    u_k = np.column_stack([input_at(nm, t_rel) for nm in u_names])
+    h = 0.5 * grid.dt
+    u_rate = (np.column_stack([input_at(nm, t_rel + h) for nm in u_names])
+              - np.column_stack([input_at(nm, t_rel - h) for nm in u_names])) / grid.dt
+    theta_p = np.column_stack([input_at(nm, t_rel) for nm in ("theta_z", "beta_l", "beta_r")])
+    drum_theta = np.column_stack([input_at("theta_dl", t_rel), input_at("theta_dr", t_rel)])
+    drum_omega = np.column_stack([input_at("omega_l", t_rel), input_at("omega_r", t_rel)])
+    s_f = np.tanh(input_at("d_dot", t_rel) / stiction_speed)
+    face_m = input_at("face_m", t_rel)
+
+    groups, taus, zs, steps = [], [], [], []
+    dropped: dict[str, int] = {}
+    for g, spec in enumerate(GROUPS):
+        cols = span.get(spec.topic)
+        if cols is None:
+            continue
+        t = (np.asarray(cols["log_time_ns"]) - grid.t0_ns) * 1e-9
+        z = np.column_stack([np.asarray(cols[f], dtype=np.float64) for f in spec.fields])
+        z = z * spec.scale
+        ks = np.floor(t / grid.dt + 0.5).astype(np.int64)
+        inside = (ks >= k0) & (ks < k1)
+        finite = np.isfinite(z).all(axis=1)
+        bad = int((inside & ~finite).sum())
+        if bad:
+            dropped[spec.topic] = bad
+        sel = inside & finite
+        ks = ks[sel]
+        steps.append(ks - k0)
+        groups.append(np.full(ks.size, g, dtype=np.int64))
+        taus.append(t[sel] - ks * grid.dt)
+        zz = np.zeros((ks.size, 3))
+        zz[:, : z.shape[1]] = z[sel]
+        zs.append(zz)
+    if steps:
+        step_arr = np.concatenate(steps)
+        group_arr = np.concatenate(groups)
+        order = np.lexsort((group_arr, step_arr))
+        step_arr = step_arr[order]
+        obs_group = group_arr[order]
+        obs_tau = np.concatenate(taus)[order]
+        obs_z = np.concatenate(zs)[order]
+    else:
+        step_arr = np.zeros(0, dtype=np.int64)
+        obs_group = np.zeros(0, dtype=np.int64)
+        obs_tau = np.zeros(0)
+        obs_z = np.zeros((0, 3))
+    step_ptr = np.searchsorted(step_arr, np.arange(N + 1)).astype(np.int64)
+    return Problem(k0, k1, theta_p, s_f, u_mid, u_k, u_rate, drum_theta, drum_omega, face_m,
+                   step_ptr, obs_group, obs_tau, obs_z, dropped)

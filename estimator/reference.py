@@ -1,0 +1,122 @@
+"""Reference engine: the same model stepped through filterpy's ExtendedKalmanFilter.
+
+It shares the discretised model (:func:`estimator._kernels.transition`) and the
+measurement rows (:func:`estimator._kernels.measurement_rows`) with the compiled engine
+but does the covariance algebra the textbook way: dense :math:`\\Phi P \\Phi^T + Q` and
+filterpy's Joseph-form update. The tests require the two to agree step for step; the CLI
+offers it as ``--engine filterpy`` (slow: dense O(n^3) per step).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from model.plant import N_STATE
+
+from . import _kernels as K
+from .engine import ChunkOutput, Engine
+from .problem import Problem
+
+__all__ = ["FilterpyEngine"]
+
+
+class FilterpyEngine(Engine):
+    """Drop-in replacement of :class:`Engine` for the causal filter."""
+
+    def filter(self, chunks: Iterator[Problem]) -> Iterator[ChunkOutput]:
+        n, n_f, d = self.n, self.n_f, self.d
+        ekf = ExtendedKalmanFilter(dim_x=n, dim_z=1)
+        P = np.zeros((n, n))
+        P[:N_STATE, :N_STATE] = self.Ppp
+        P[:N_STATE, N_STATE:] = self.Ppf
+        P[N_STATE:, :N_STATE] = self.Ppf.T
+        P[N_STATE:, N_STATE:] = self.Pff
+        ekf.x = self.xs.copy()
+        ekf.P = P
+        first = self.first
+        Hg = np.zeros((3, n))
+        hg = np.zeros(3)
+        Jg = np.zeros((3, 6))
+        hf = np.empty(n_f)
+        jf = np.empty(n_f)
+        for prob in chunks:
+            out = self._new_output(prob)
+            mid = prob.n // 2
+            Qc = self._Qc_p(prob.theta_p[mid], float(prob.s_f[mid]))
+            for i in range(prob.n):
+                if not first:
+                    x_p = ekf.x[:N_STATE] * d[:N_STATE]
+                    x_f = ekf.x[N_STATE:] * d[N_STATE:]
+                    x_next, Phi_pp, Phi_pf, Q_pp, Q_pf = K.transition(
+                        x_p, x_f, prob.theta_p[i - 1], prob.s_f[i - 1], prob.u_mid[i - 1],
+                        prob.drum_theta[i - 1], prob.drum_omega[i - 1], self.grid.dt, self.pv,
+                        self.force_of, self.order_of, self.kind_of, self.drum_of, self.q_f, Qc)
+                    Phi = np.eye(n)
+                    Phi[:N_STATE, :N_STATE] = Phi_pp
+                    Phi[:N_STATE, N_STATE:] = Phi_pf
+                    Q = np.zeros((n, n))
+                    Q[:N_STATE, :N_STATE] = Q_pp
+                    Q[:N_STATE, N_STATE:] = Q_pf
+                    Q[N_STATE:, :N_STATE] = Q_pf.T
+                    Q[N_STATE:, N_STATE:] = np.diag(self.q_f * self.grid.dt)
+                    Dinv = 1.0 / d
+                    ekf.F = Phi * d[None, :] * Dinv[:, None]
+                    ekf.Q = Q * Dinv[:, None] * Dinv[None, :]
+                    x_new = ekf.x.copy()
+                    x_new[:N_STATE] = x_next * Dinv[:N_STATE]
+                    ekf.predict_x = lambda u=0, x_new=x_new: setattr(ekf, "x", x_new.copy())
+                    ekf.predict()
+                first = False
+                rows_H, rows_z, rows_h, rows_J = [], [], [], []
+                a, b = prob.step_ptr[i], prob.step_ptr[i + 1]
+                x_p = ekf.x[:N_STATE] * d[:N_STATE]
+                x_f = ekf.x[N_STATE:] * d[N_STATE:]
+                if b > a:
+                    A, B, G = K._plant.state_jacobians(x_p, prob.theta_p[i], self.pv,
+                                                       prob.s_f[i], False)
+                    Hx = K._meas.h_x_jacobian(prob.theta_p[i])
+                    D_y, D_u = K._meas.h_eps_jacobians(prob.theta_p[i], self.pv, prob.s_f[i])
+                    C, q, dq = K._meas.accel_map(x_p, prob.theta_p[i], self.pv)
+                groups = prob.obs_group[a:b]
+                for g in np.unique(groups):
+                    sel = np.arange(a, b)[groups == g]
+                    taus = np.zeros(64)
+                    taus[: sel.size] = prob.obs_tau[sel]
+                    nk = int(self.group_nk[g])
+                    K.measurement_rows(
+                        x_p, x_f, prob.theta_p[i], prob.s_f[i], prob.u_k[i], prob.u_rate[i],
+                        prob.drum_theta[i], prob.drum_omega[i], self.pv, self.force_of,
+                        self.order_of, self.kind_of, self.drum_of, self.group_kinds[g], nk,
+                        taus, sel.size, self.strain_gain, A, B, G, Hx, D_y, D_u, C, q, dq,
+                        Hg, hg, Jg)
+                    for r in range(nk):
+                        sd = self.kind_sd[self.group_kinds[g, r]] / np.sqrt(sel.size)
+                        rows_H.append(Hg[r] * d / sd)
+                        rows_z.append(prob.obs_z[sel, r].mean() / sd)
+                        rows_h.append(hg[r] / sd)
+                        rows_J.append(Jg[r] * np.sqrt(self.u_var) / sd)
+                if rows_H:
+                    H = np.array(rows_H)
+                    Ju = np.array(rows_J)
+                    R = np.eye(len(rows_z)) + Ju @ Ju.T
+                    h = np.array(rows_h)
+                    ekf.update(np.array(rows_z), HJacobian=lambda _x, H=H: H,
+                               Hx=lambda _x, h=h: h, R=R)
+                    out.nis[i] = float(ekf.y @ np.linalg.solve(ekf.S, ekf.y))
+                    out.rows[i] = len(rows_z)
+                K.compact_rows(prob.drum_theta[i], prob.drum_omega[i], 0.0, self.force_of,
+                               self.order_of, self.kind_of, self.drum_of, hf, jf)
+                out.forces[i] = K.forces_from_state(ekf.x[N_STATE:] * d[N_STATE:], hf,
+                                                    self.force_of)
+                for j in range(8):
+                    h = np.where(self.force_of == j, hf * d[N_STATE:], 0.0)
+                    out.sigma[i, j] = np.sqrt(max(h @ ekf.P[N_STATE:, N_STATE:] @ h, 0.0))
+            self.xs = ekf.x.copy()
+            self.Ppp = ekf.P[:N_STATE, :N_STATE].copy()
+            self.Ppf = ekf.P[:N_STATE, N_STATE:].copy()
+            self.Pff = ekf.P[N_STATE:, N_STATE:].copy()
+            self.first = first
+            yield out
