@@ -1,0 +1,116 @@
+"""The estimator engine on model-consistent synthetic data (independent of the simulator)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from estimator.engine import Engine
+from estimator.noise import DEFAULT_TUNING
+from estimator.problem import Grid, build_problem
+from estimator.reference import FilterpyEngine
+from model.params import ShearerParams
+from model.shaping import DESIGNS
+from tests.conftest import assert_close
+from tests.estimator.synthetic import T0_NS, generate
+
+SEED = 7
+
+
+@pytest.fixture(scope="module")
+def synthetic(params: ShearerParams):  # type: ignore[no-untyped-def]
+    span, truth = generate(params, 14.0, SEED)
+    grid = Grid(T0_NS + 10_000_000, 0.02, 690)
+    return span, truth, grid
+
+
+def truth_on_grid(truth: dict, grid: Grid) -> np.ndarray:
+    idx = np.searchsorted(truth["t_ns"], grid.time_ns(np.arange(grid.n_steps)))
+    return truth["y_f"][idx]
+
+
+def chunks(span, grid, params, sizes=(200, 250)):  # type: ignore[no-untyped-def]
+    bounds = [0, sizes[0], sizes[0] + sizes[1], grid.n_steps]
+    return [build_problem(span, grid, a, b, stiction_speed=params.skids.stiction_speed)
+            for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def test_engine_matches_filterpy_step_for_step(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
+    span, _, grid = synthetic
+    short = Grid(grid.t0_ns, grid.dt, 120)
+    prob = build_problem(span, short, 0, 120, stiction_speed=params.skids.stiction_speed)
+    design = DESIGNS["harmonic7-step-normal"]
+    ours = Engine(params, design, DEFAULT_TUNING, short, params.strain.as_array(), gating=False)
+    ref = FilterpyEngine(params, design, DEFAULT_TUNING, short, params.strain.as_array())
+    a = next(ours.filter(iter([prob])))
+    b = next(ref.filter(iter([prob])))
+    scale = np.abs(b.forces).max(axis=0)
+    assert_close(a.forces / scale, b.forces / scale, rtol=0, atol=1e-9)
+    assert_close(a.sigma, b.sigma, rtol=1e-9)
+    assert_close(ours.Pff, ref.Pff, rtol=0, atol=1e-9 * np.abs(ref.Pff).max())
+    assert_close(ours.xs, ref.xs, rtol=0, atol=1e-9 * np.abs(ref.xs).max())
+
+
+def test_recovers_known_forces_filter_and_smoother(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
+    span, truth, grid = synthetic
+    probs = chunks(span, grid, params)
+    eng = Engine(params, DESIGNS["harmonic7"], DEFAULT_TUNING, grid, params.strain.as_array())
+    res = list(eng.smooth(lambda i: probs[i], len(probs)))[::-1]
+    filt = np.concatenate([r[0].forces for r in res])
+    smooth = np.concatenate([r[1].forces for r in res])
+    sig_s = np.concatenate([r[1].sigma for r in res])
+    yt = truth_on_grid(truth, grid)
+    ss = slice(200, 650)                       # past the start-up transient
+    mean = np.abs(yt[ss].mean(axis=0))
+    for est, limit in ((filt, 2.5), (smooth, 2.0)):
+        err = est[ss] - yt[ss]
+        bias = 100 * np.abs(err.mean(axis=0)) / mean
+        rmse = 100 * np.sqrt((err ** 2).mean(axis=0)) / mean
+        assert (bias < 0.35).all(), bias
+        assert (rmse < limit).all(), rmse
+    rmse_f = np.sqrt(((filt[ss] - yt[ss]) ** 2).mean(axis=0))
+    rmse_s = np.sqrt(((smooth[ss] - yt[ss]) ** 2).mean(axis=0))
+    assert (rmse_s < rmse_f).all(), rmse_s / rmse_f
+    # The smoother's sigma is calibrated: RMSE / mean sigma within [0.6, 1.6].
+    ratio = rmse_s / sig_s[ss].mean(axis=0)
+    assert ((ratio > 0.6) & (ratio < 1.6)).all(), ratio
+
+
+def test_internal_model_principle_orders_the_designs(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
+    """Richer shaping filters (a replica of the forces' structure) track better."""
+    span, truth, grid = synthetic
+    prob = build_problem(span, grid, 0, grid.n_steps, stiction_speed=params.skids.stiction_speed)
+    yt = truth_on_grid(truth, grid)
+    ss = slice(200, 650)
+    rmse = {}
+    for name in ("step", "offset-sine", "harmonic7"):
+        eng = Engine(params, DESIGNS[name], DEFAULT_TUNING, grid, params.strain.as_array())
+        out = next(eng.filter(iter([prob])))
+        err = out.forces[ss, 2:] - yt[ss, 2:]          # the six cutting loads
+        rmse[name] = float(np.mean(np.sqrt((err ** 2).mean(axis=0)) / np.abs(yt[ss, 2:].mean(0))))
+    assert rmse["step"] > rmse["offset-sine"] > rmse["harmonic7"], rmse
+
+
+def test_covariance_stays_symmetric_positive_definite(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
+    span, _, grid = synthetic
+    prob = build_problem(span, grid, 0, 300, stiction_speed=params.skids.stiction_speed)
+    eng = Engine(params, DESIGNS["harmonic7-step-normal"], DEFAULT_TUNING, grid,
+                 params.strain.as_array())
+    next(eng.filter(iter([prob])))
+    P = np.block([[eng.Ppp, eng.Ppf], [eng.Ppf.T, eng.Pff]])
+    assert_close(P, P.T, rtol=0, atol=1e-12 * np.abs(P).max())
+    assert np.linalg.eigvalsh(P).min() > 0
+
+
+def test_problem_assigns_samples_to_nearest_step_and_drops_nan(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
+    span, _, grid = synthetic
+    strain = dict(span["/strain"])
+    z = strain["chassis_microstrain"].copy()
+    z[[10, 20, 30]] = np.nan
+    strain["chassis_microstrain"] = z
+    damaged = dict(span)
+    damaged["/strain"] = strain
+    prob = build_problem(damaged, grid, 0, 100, stiction_speed=params.skids.stiction_speed)
+    assert prob.dropped_nan == {"/strain": 3}
+    assert np.abs(prob.obs_tau).max() <= 0.5 * grid.dt + 1e-12
+    assert np.isfinite(prob.obs_z).all()
