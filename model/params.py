@@ -261,6 +261,7 @@ class SimulationParams(_Section):
 
     step: float = _p(doc="fixed integration step [s]")
     block: float = _p(doc="simulated time integrated per compiled call, then logged [s]")
+    truth_rate: float = _p(doc="rate of the /truth/forces and /truth/state channels [Hz]")
     start_epoch_s: float = _p("nonnegative", "log time of t = 0, UTC seconds since 1970")
 
 

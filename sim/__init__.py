@@ -1,0 +1,55 @@
+"""The shearer simulator: a mechanistic testbed that writes realistic shift logs.
+
+The forces come from mechanisms (paper Sec. 5; physics.md), never from the estimator's
+shaping filters: a per-pick milling model of two laced drums cutting a face with
+heterogeneous coal and rock bands (:mod:`sim._kernels`, :mod:`sim.geology`,
+:mod:`sim.lacing`), induction cutter motors, speed-controlled haulage with load control
+and load-share bias, hydraulic ranging cylinders under horizon control and spring-damper
+skids with Coulomb friction, all driving the exact rigid-body model of :mod:`model.plant`.
+Sensors sample the simulated physics at their own rates with COTS noise
+(:mod:`sim.sensors`); ground truth goes to ``/truth/...`` channels and metadata.
+
+- :func:`simulate`: named scenario -> MCAP log (what ``shearer simulate`` calls);
+- :func:`run`: the engine, block by block, for analyses and tests;
+- :func:`build_scenario`, :data:`SCENARIOS`: the scenario definitions
+  (:mod:`sim.scenarios`);
+- :func:`parse_duration`: ``90s``, ``10min``, ``8h``.
+"""
+
+from __future__ import annotations
+
+from .duration import parse_duration
+from .engine import Block, RunResult, run
+from .errors import DurationError, ScenarioError, SimError
+from .geology import Band
+from .recorder import SimulationSummary, simulate, write_log
+from .scenarios import (
+    SCENARIOS,
+    Command,
+    PassSpec,
+    PickFailure,
+    Scenario,
+    build_scenario,
+    default_duration,
+)
+
+__all__ = [
+    "SCENARIOS",
+    "Band",
+    "Block",
+    "Command",
+    "DurationError",
+    "PassSpec",
+    "PickFailure",
+    "RunResult",
+    "Scenario",
+    "ScenarioError",
+    "SimError",
+    "SimulationSummary",
+    "build_scenario",
+    "default_duration",
+    "parse_duration",
+    "run",
+    "simulate",
+    "write_log",
+]

@@ -1,0 +1,165 @@
+r"""The face the simulator cuts: pans, seam horizons, rock bands and coal hardness.
+
+Everything is a profile along the face on a regular grid (``[geology].grid_step``), in
+the global frame: ``x`` along the face (0 at the maingate), ``y`` up.
+
+- The *mining floor* undulates gently (``floor_amplitude`` over ``floor_wavelength``);
+  the conveyor pans lie on it, their tops ``pan_height`` higher with small angular
+  misalignments at the pan joints (``pan_step_sd``). The skids ride on the pan tops.
+- Horizon control plans the leading drum's top at the mining floor plus the seam height
+  and the trailing drum's bottom at the mining floor (physics.md "arm angles").
+- The geological horizons lie ``horizon_margin`` outside the planned cut, except in
+  *rock bands* (seam undulation the horizon control does not know): there the roof dips
+  (or the floor rises) by up to ``depth_m`` into the cut, with cosine tapers of
+  ``band_taper`` at both ends. Rock is shale or sandstone (``ratio_shale``,
+  ``ratio_sandstone`` times the coal's ``K_c``; physics.md).
+- Coal hardness is a lognormal multiplier with coefficient of variation ``hardness_cov``
+  and exponential correlation length ``hardness_length`` (domain-facts 2.3), drawn anew
+  for every web.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from model.params import ShearerParams
+
+from . import _kernels as kern
+
+__all__ = ["MATERIAL_CODES", "Band", "Face", "build_face", "hardness_profile", "random_bands"]
+
+#: Material codes stored in the face grid (0 = coal).
+MATERIAL_CODES: dict[str, int] = {"coal": 0, "shale": 1, "sandstone": 2}
+
+
+@dataclass(frozen=True, slots=True)
+class Band:
+    """A rock band reaching into the cut between ``start_m`` and ``end_m`` along the face."""
+
+    start_m: float
+    end_m: float
+    contact: Literal["roof", "floor"]
+    depth_m: float
+    material: Literal["shale", "sandstone"]
+
+    def __post_init__(self) -> None:
+        if not self.end_m > self.start_m:
+            raise ValueError(f"band end {self.end_m} m must exceed its start {self.start_m} m")
+        if self.depth_m <= 0.0:
+            raise ValueError(f"band depth must be > 0, got {self.depth_m} m")
+
+
+@dataclass(slots=True)
+class Face:
+    """Face grid ``rows[k, i]`` at ``x = x0 + i dx`` (row indices in :mod:`sim._kernels`)."""
+
+    x0_m: float
+    dx_m: float
+    rows: np.ndarray
+    bands: tuple[Band, ...]
+
+    @property
+    def x_m(self) -> np.ndarray:
+        return self.x0_m + self.dx_m * np.arange(self.rows.shape[1])
+
+    def reset_bench(self, params: ShearerParams) -> None:
+        """A new pass: before the leading drum passes, the bench is its nominal bottom."""
+        self.rows[kern.F_BENCH] = self.rows[kern.F_ROOF_PLAN] - params.drum.diameter
+
+
+def _band_shape(x: np.ndarray, band: Band, taper: float) -> np.ndarray:
+    """0..1 profile of a band with cosine ramps of length ``taper`` inside its ends."""
+    ramp = min(taper, 0.5 * (band.end_m - band.start_m))
+    up = np.clip((x - band.start_m) / ramp, 0.0, 1.0)
+    down = np.clip((band.end_m - x) / ramp, 0.0, 1.0)
+    return 0.5 - 0.5 * np.cos(math.pi * np.minimum(up, down))
+
+
+def hardness_profile(n: int, params: ShearerParams, rng: np.random.Generator) -> np.ndarray:
+    r"""Lognormal hardness multipliers with unit mean on ``n`` grid cells.
+
+    An AR(1) Gaussian field :math:`g_i = \rho g_{i-1} + \sqrt{1-\rho^2}\,\epsilon_i`,
+    :math:`\rho = e^{-\Delta x/\ell}` (exponential correlation, length :math:`\ell`), then
+    :math:`\eta = \exp(\sigma g - \sigma^2/2)` with :math:`\sigma^2 = \ln(1 + CoV^2)`.
+    """
+    cut = params.cutting
+    sigma = math.sqrt(math.log1p(cut.hardness_cov**2))
+    rho = math.exp(-params.geology.grid_step / cut.hardness_length)
+    eps = rng.standard_normal(n)
+    g = np.empty(n)
+    g[0] = eps[0]
+    a = math.sqrt(1.0 - rho * rho)
+    # A first-order recursion: a short loop over the grid (a few thousand cells per web).
+    for i in range(1, n):
+        g[i] = rho * g[i - 1] + a * eps[i]
+    return np.asarray(np.exp(sigma * g - 0.5 * sigma * sigma))
+
+
+def random_bands(params: ShearerParams, rng: np.random.Generator) -> tuple[Band, ...]:
+    """Rock bands on ``band_fraction_min..max`` of the face (physics.md "A shift")."""
+    geo, face_length = params.geology, params.seam.face_length
+    target = rng.uniform(geo.band_fraction_min, geo.band_fraction_max) * face_length
+    bands: list[Band] = []
+    covered = 0.0
+    for _ in range(1000):
+        if covered >= target:
+            break
+        length = rng.uniform(geo.band_length_min, geo.band_length_max)
+        start = rng.uniform(0.0, face_length - length)
+        if any(start < b.end_m + 1.0 and start + length > b.start_m - 1.0 for b in bands):
+            continue
+        contact: Literal["roof", "floor"] = "roof" if rng.random() < 0.5 else "floor"
+        material: Literal["shale", "sandstone"] = (
+            "sandstone" if rng.random() < geo.sandstone_fraction else "shale")
+        bands.append(Band(start, start + length, contact,
+                          float(rng.uniform(geo.band_depth_min, geo.band_depth_max)), material))
+        covered += length
+    return tuple(sorted(bands, key=lambda b: b.start_m))
+
+
+def build_face(params: ShearerParams, bands: tuple[Band, ...],
+               rng: np.random.Generator) -> Face:
+    """Lay out pans, planned and geological horizons, bands and a first hardness field."""
+    geo = params.geology
+    pad = params.chassis.P + params.arm.L_r + params.drum.diameter + geo.band_taper
+    x0 = -pad
+    n = math.ceil((params.seam.face_length + 2.0 * pad) / geo.grid_step) + 1
+    x = x0 + geo.grid_step * np.arange(n)
+    phase = rng.uniform(0.0, 2.0 * math.pi)
+    floor_mine = geo.floor_amplitude * np.sin(2.0 * math.pi * x / geo.floor_wavelength + phase)
+    n_joints = math.ceil((x[-1] - x0) / geo.pan_length) + 2
+    joints = x0 + geo.pan_length * np.arange(n_joints)
+    offsets = rng.normal(0.0, geo.pan_step_sd, n_joints)
+    pan_top = floor_mine + geo.pan_height + np.interp(x, joints, offsets)
+    roof_plan = floor_mine + params.seam.height
+    roof = roof_plan + geo.horizon_margin
+    floor = floor_mine - geo.horizon_margin
+    roof_mat = np.full(n, float(MATERIAL_CODES["shale"]))
+    floor_mat = np.full(n, float(MATERIAL_CODES["shale"]))
+    for band in bands:
+        shape = _band_shape(x, band, geo.band_taper)
+        inside = shape > 0.0
+        reach = shape * (band.depth_m + geo.horizon_margin)
+        code = float(MATERIAL_CODES[band.material])
+        if band.contact == "roof":
+            roof = roof - reach
+            roof_mat[inside] = code
+        else:
+            floor = floor + reach
+            floor_mat[inside] = code
+    rows = np.zeros((kern.N_FACE, n))
+    rows[kern.F_PAN] = pan_top
+    rows[kern.F_FLOOR] = floor
+    rows[kern.F_ROOF] = roof
+    rows[kern.F_ROOF_MAT] = roof_mat
+    rows[kern.F_FLOOR_MAT] = floor_mat
+    rows[kern.F_HARD] = hardness_profile(n, params, rng)
+    rows[kern.F_ROOF_PLAN] = roof_plan
+    rows[kern.F_FLOOR_PLAN] = floor_mine
+    face = Face(x0_m=x0, dx_m=geo.grid_step, rows=rows, bands=bands)
+    face.reset_bench(params)
+    return face

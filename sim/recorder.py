@@ -1,0 +1,164 @@
+"""Writing a simulated run as a ROS 2 MCAP shift log (data.md).
+
+:func:`simulate` is the library entry point of ``shearer simulate``: it builds the
+scenario, runs the engine and streams every block into a :class:`formats.LogWriter`
+(atomic: a temporary file renamed into place, nothing left behind on an error). The
+metadata records the machine parameters (``shearer.params``), the scenario
+(``shearer.scenario``) and the ground truth (``shearer.truth``: events and true strain
+gains). Log times start at ``[simulation].start_epoch_s`` so a seed gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from formats import LogWriter
+from model.params import ShearerParams
+
+from .engine import Block, RunResult, Streams, run
+from .events import TruthEvent
+from .machine import true_strain_gains
+from .scenarios import Scenario, build_scenario
+from .sensors import channel_specs
+
+__all__ = ["SimulationSummary", "simulate", "write_log"]
+
+ProgressFn = Callable[[float, float], None]
+
+
+@dataclass(frozen=True, slots=True)
+class SimulationSummary:
+    """What :func:`simulate` wrote."""
+
+    path: Path
+    scenario: str
+    seed: int
+    duration_s: float
+    messages: int
+    events: tuple[dict[str, Any], ...]
+    strain_gains: tuple[float, float, float]
+
+
+def _iso(epoch_ns: int) -> str:
+    t = _dt.datetime.fromtimestamp(epoch_ns // 1_000_000_000, tz=_dt.UTC)
+    return t.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _event_message(ev: TruthEvent, phase: str) -> dict[str, Any]:
+    detail = ev.to_json()
+    for key in ("kind", "drum"):
+        detail.pop(key)
+    return {"kind": ev.kind, "drum": ev.drum, "phase": phase,
+            "detail": json.dumps(detail, sort_keys=True)}
+
+
+def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.PathLike[str], *,
+              overwrite: bool = False, progress: ProgressFn | None = None) -> SimulationSummary:
+    """Run ``scenario`` and write the log to ``out_path``.
+
+    Raises
+    ------
+    formats.errors.OutputExistsError
+        ``out_path`` exists and ``overwrite`` is False.
+    formats.errors.UnwritableOutputError
+        The output cannot be written.
+    """
+    epoch_ns = round(params.simulation.start_epoch_s) * 1_000_000_000
+    step_ns = round(params.simulation.step * 1e9)
+    path = Path(out_path)
+    count = 0
+    streams = Streams.from_seed(scenario.seed)
+    # The same draw the engine makes from the seed: this machine's true gains.
+    gains = true_strain_gains(params, streams.gains)
+    rng = streams.noise
+    with LogWriter(path, overwrite=overwrite) as w:
+        channels = [(s, w.add_channel(s.topic, s.msgtype, frame_id=s.frame_id))
+                    for s in channel_specs(params, gains)]
+        ev_ch = w.add_channel("/truth/events", "shearer_msgs/msg/Event", frame_id="truth")
+
+        def on_block(block: Block) -> None:
+            nonlocal count
+            rec = block.rec
+            for spec, ch in channels:
+                steps = spec.sample_steps(block.n0, rec.shape[0])
+                if steps.size == 0:
+                    continue
+                columns = spec.build(rec[steps - block.n0], rng)
+                w.write_columns(ch, epoch_ns + steps * step_ns, columns)
+                count += steps.size
+            if block.turnaround:
+                w.write(ev_ch, epoch_ns + block.n0 * step_ns,
+                        {"kind": "turnaround", "drum": "", "phase": "instant",
+                         "detail": json.dumps({"pass": block.pass_index})})
+                count += 1
+            for ev in block.started:
+                w.write(ev_ch, ev.start_time_ns, _event_message(ev, "start"))
+                count += 1
+            for ev in block.ended:
+                if ev.end_time_ns is not None:
+                    w.write(ev_ch, ev.end_time_ns, _event_message(ev, "end"))
+                    count += 1
+
+        result: RunResult = run(scenario, params, on_block, epoch_ns=epoch_ns,
+                                progress=progress)
+        events = [e.to_json() for e in result.events]
+        w.add_metadata("shearer.params", {
+            "content": json.dumps(params.to_dict(), sort_keys=True),
+            "format_version": str(params.format_version),
+            "name": params.name,
+            "digest": params.digest,
+        })
+        w.add_metadata("shearer.scenario", {
+            "name": scenario.name,
+            "seed": str(scenario.seed),
+            "duration_s": repr(float(scenario.duration_s)),
+            "start_time": _iso(epoch_ns),
+            "start_time_ns": str(epoch_ns),
+        })
+        gains_t = tuple(float(g) for g in result.gains)
+        w.add_metadata("shearer.truth", {
+            "events": json.dumps(events, sort_keys=True),
+            "strain_gains": json.dumps(dict(zip(("K_eps_c", "K_eps_l", "K_eps_r"), gains_t,
+                                                strict=True)), sort_keys=True),
+        })
+    return SimulationSummary(path, scenario.name, scenario.seed, scenario.duration_s, count,
+                             tuple(events), (gains_t[0], gains_t[1], gains_t[2]))
+
+
+def simulate(scenario: str, duration_s: float | None, seed: int, params: ShearerParams,
+             out_path: str | os.PathLike[str], *, overwrite: bool = False,
+             progress: ProgressFn | None = None) -> SimulationSummary:
+    """Simulate the named scenario and write its shift log (``shearer simulate``).
+
+    Parameters
+    ----------
+    scenario : str
+        One of :data:`sim.scenarios.SCENARIOS`.
+    duration_s : float or None
+        Simulated time [s]; None for the scenario's default.
+    seed : int
+        Fixes every random draw: the same seed gives the same bytes.
+    params : ShearerParams
+        The machine (:func:`model.params.load_params`).
+    out_path : path
+        The MCAP log to write.
+    overwrite : bool
+        Replace an existing file.
+    progress : callable, optional
+        ``progress(done_s, total_s)`` after every block.
+
+    Raises
+    ------
+    sim.errors.ScenarioError
+        Unknown scenario.
+    formats.errors.FormatError
+        The output exists (without ``overwrite``) or cannot be written.
+    """
+    sc = build_scenario(scenario, params, seed, duration_s)
+    return write_log(sc, params, out_path, overwrite=overwrite, progress=progress)
