@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from formats import LogWriter
+from formats import LogWriter, column_names
 from model.params import ShearerParams
 
 from .engine import Block, RunResult, Streams, run
@@ -50,6 +50,12 @@ def _iso(epoch_ns: int) -> str:
     return t.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
+def _field_case(msgtype: str) -> dict[str, str]:
+    """Lower-case column name -> the type's own spelling (the sensors use the paper's
+    ``F_nl``; a ROS 2 field name must be lower case, so a type may spell it ``f_nl``)."""
+    return {name.lower(): name for name in column_names(msgtype)}
+
+
 def _event_message(ev: TruthEvent, phase: str) -> dict[str, Any]:
     detail = ev.to_json()
     for key in ("kind", "drum"):
@@ -77,9 +83,10 @@ def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.Path
     # The same draw the engine makes from the seed: this machine's true gains.
     gains = true_strain_gains(params, streams.gains)
     rng = streams.noise
+    specs = channel_specs(params, gains)
+    renames = {s.topic: _field_case(s.msgtype) for s in specs}
     with LogWriter(path, overwrite=overwrite) as w:
-        channels = [(s, w.add_channel(s.topic, s.msgtype, frame_id=s.frame_id))
-                    for s in channel_specs(params, gains)]
+        channels = [(s, w.add_channel(s.topic, s.msgtype, frame_id=s.frame_id)) for s in specs]
         ev_ch = w.add_channel("/truth/events", "shearer_msgs/msg/Event", frame_id="truth")
 
         def on_block(block: Block) -> None:
@@ -89,7 +96,9 @@ def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.Path
                 steps = spec.sample_steps(block.n0, rec.shape[0])
                 if steps.size == 0:
                     continue
-                columns = spec.build(rec[steps - block.n0], rng)
+                built = spec.build(rec[steps - block.n0], rng)
+                names = renames[spec.topic]
+                columns = {names.get(k.lower(), k): v for k, v in built.items()}
                 w.write_columns(ch, epoch_ns + steps * step_ns, columns)
                 count += steps.size
             if block.turnaround:

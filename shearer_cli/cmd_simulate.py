@@ -1,0 +1,91 @@
+"""``shearer simulate``: write a simulated shift log (a thin adapter over :func:`sim.simulate`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from formats.errors import FormatError, OutputExistsError
+from model.errors import ParamsError
+from model.params import load_params
+from sim import (
+    SCENARIOS,
+    DurationError,
+    ScenarioError,
+    SimError,
+    default_duration,
+    parse_duration,
+    simulate,
+)
+
+from ._common import fail, progress
+from .errors import ExitCode
+from .main import app
+
+_HELP = (
+    "Simulate a longwall shearer and write its sensor log (ROS 2 MCAP).\n\n"
+    "Scenarios (deterministic for a seed):\n\n"
+    "plain-coal (120 s): the paper's Table 2 conditions: start from standstill, drums spin "
+    "up, haulage accelerates to 6 m/min, steady cutting in plain coal, right drum leading.\n\n"
+    "shift (8 h): bi-directional passes on a 300 m face with turnarounds, sump-in, load "
+    "control, stops, rock bands, lost picks and wear.\n\n"
+    "calibration (255 s): flitting with the drums off while the haulage load-share bias is "
+    "stepped, then steady cutting: the manoeuvres the strain-gauge calibration needs.\n\n"
+    "demo (180 s): start-up, a lost pick, a roof contact and a floor contact."
+)
+
+
+@app.command("simulate", help=_HELP)
+def simulate_cmd(  # noqa: PLR0917 (one parameter per option, as typer wants)
+    scenario: Annotated[
+        str, typer.Option("--scenario", metavar="NAME",
+                          help=f"Scenario to simulate: {', '.join(SCENARIOS)} (see above).")
+    ] = "demo",
+    duration: Annotated[
+        str | None,
+        typer.Option("--duration", metavar="DUR",
+                     help="Simulated time \\[s]: 90s, 10min, 8h or plain seconds "
+                          "(default: the scenario's)."),
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed, >= 0 \\[-].")] = 1,
+    params_file: Annotated[
+        Path | None,
+        typer.Option("--params", metavar="FILE",
+                     help="Machine parameter file (TOML; default: the built-in machine)."),
+    ] = None,
+    output: Annotated[
+        Path, typer.Option("-o", "--output", metavar="PATH", help="Log to write (.mcap).")
+    ] = Path("shift.mcap"),
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing log.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+) -> None:
+    if seed < 0:
+        fail(f"--seed must be >= 0, got {seed}", ExitCode.USAGE)
+    try:
+        duration_s = None if duration is None else parse_duration(duration)
+    except DurationError as err:
+        fail(str(err), ExitCode.USAGE)
+    try:
+        params = load_params(params_file)
+    except ParamsError as err:
+        fail(str(err), ExitCode.BAD_INPUT)
+    try:
+        total_s = default_duration(scenario, params) if duration_s is None else duration_s
+    except ScenarioError as err:
+        fail(str(err), ExitCode.USAGE)
+    if output.exists() and not force:
+        fail(f"{output}: exists (use --force to replace it)", ExitCode.USAGE)
+    try:
+        with progress(f"simulating {scenario}", total_s, quiet=quiet) as update:
+            simulate(scenario, duration_s, seed, params, output, overwrite=force,
+                     progress=update)
+    except OutputExistsError as err:
+        fail(f"{err} (use --force to replace it)", ExitCode.USAGE)
+    except ScenarioError as err:
+        fail(str(err), ExitCode.USAGE)
+    except (FormatError, OSError) as err:
+        fail(str(err), ExitCode.BAD_INPUT)
+    except SimError as err:
+        fail(str(err), ExitCode.BAD_INPUT)
