@@ -16,7 +16,7 @@ import typer
 
 from .errors import ExitCode
 
-__all__ = ["ProgressFn", "fail", "progress", "warn"]
+__all__ = ["ProgressFn", "exit_code_for", "fail", "library_errors", "progress", "warn"]
 
 ProgressFn = Callable[[float, float], None]
 
@@ -63,3 +63,50 @@ def progress(description: str, total: float, *, quiet: bool, unit: str = "s") ->
             bar.update(task, completed=done, total=new_total)
 
         yield update
+
+
+def exit_code_for(err: BaseException) -> ExitCode | None:
+    """The documented exit code of a library error (None: not one of ours)."""
+    from estimator import errors as est
+    from formats import errors as fmt
+    from model.errors import ModelError
+
+    if isinstance(err, fmt.OutputExistsError | fmt.UnwritableOutputError):
+        return ExitCode.USAGE
+    if isinstance(err, fmt.DamagedLogError):
+        return ExitCode.DAMAGED
+    if isinstance(err, est.DivergedError):
+        return ExitCode.DIVERGED
+    if isinstance(err, fmt.FormatError | est.EstimatorError | ModelError):
+        return ExitCode.BAD_INPUT
+    for mod in ("calibrate.errors", "sim.errors", "report.errors"):
+        try:
+            module = __import__(mod, fromlist=["x"])
+        except ImportError:
+            continue
+        for name in ("CalibrationError", "SimulationError", "ReportError"):
+            cls = getattr(module, name, None)
+            if cls is not None and isinstance(err, cls):
+                return ExitCode(getattr(err, "exit_code", ExitCode.BAD_INPUT))
+    return None
+
+
+@contextmanager
+def library_errors() -> Iterator[None]:
+    """Turn the library's errors into one line on stderr and the documented exit code.
+
+    Set SHEARER_DEBUG=1 to see the traceback instead.
+    """
+    try:
+        yield
+    except typer.Exit:
+        raise
+    except PermissionError as err:
+        if debug_enabled():
+            raise
+        fail(f"{err.filename or err}: permission denied", ExitCode.USAGE)
+    except Exception as err:  # noqa: BLE001 - mapped below, re-raised when unknown
+        code = exit_code_for(err)
+        if code is None or debug_enabled():
+            raise
+        fail(str(err), code)

@@ -1,0 +1,301 @@
+"""`shearer estimate` as a library call: log in, Parquet and MCAP estimates out.
+
+The log is read in chunks of time (the columnar fast path of :mod:`formats`), each
+arranged on the step grid (:mod:`estimator.problem`) and run through the engine; the
+smoother reads the chunks again in reverse. Outputs are written to temporary files in
+the target directory and renamed into place only when complete.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from formats import LogReader, LogWriter
+from formats.errors import FieldMissingError
+from model.params import ShearerParams
+from model.plant import FORCE_NAMES
+from model.shaping import get_design
+
+from .engine import ChunkOutput, Engine
+from .errors import InputDataError, MissingChannelError, NotAShearerLogError
+from .noise import DEFAULT_TUNING, EkfNoise
+from .problem import GROUPS, INPUT_FIELDS, Grid, build_problem
+
+__all__ = ["EstimateOptions", "EstimateResult", "estimate_log", "read_span", "required_topics"]
+
+ProgressFn = Callable[[float, float], None]
+MARGIN_NS = 200_000_000
+SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True, slots=True)
+class EstimateOptions:
+    """What `shearer estimate` does (validated on construction)."""
+
+    design: str = "harmonic7-step-normal"
+    smoother: bool = True
+    dt: float = 0.02
+    engine: str = "numba"
+    chunk_s: float = 60.0
+    strain_gains: tuple[float, float, float] | None = None
+    calibration_source: str = "nominal"
+    noise: EkfNoise = DEFAULT_TUNING
+
+    def __post_init__(self) -> None:
+        get_design(self.design)
+        if not 0.001 <= self.dt <= 0.05:
+            raise ValueError(f"dt must lie in [0.001, 0.05] s, got {self.dt}")
+        if self.engine not in ("numba", "filterpy"):
+            raise ValueError(f"unknown engine {self.engine!r}; choose numba or filterpy")
+        if self.engine == "filterpy" and self.smoother:
+            raise ValueError("the filterpy reference engine runs the causal filter only; "
+                             "add --no-smoother")
+        if self.chunk_s < 1.0:
+            raise ValueError("chunk_s must be at least 1 s")
+
+
+@dataclass(slots=True)
+class EstimateResult:
+    parquet: Path
+    mcap: Path
+    n_steps: int
+    duration_s: float
+    wall_s: float
+    dropped_nan: dict[str, int] = field(default_factory=dict)
+    gated: dict[str, int] = field(default_factory=dict)
+    gap_steps: int = 0
+    diverged_windows: int = 0
+    damaged: str | None = None
+    nominal_gains: bool = True
+
+
+def required_topics() -> list[str]:
+    topics = [g.topic for g in GROUPS] + [t for t, _ in INPUT_FIELDS.values()]
+    return sorted(set(topics))
+
+
+def _fields_by_topic() -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for g in GROUPS:
+        out.setdefault(g.topic, []).extend(g.fields)
+    for topic, fld in INPUT_FIELDS.values():
+        out.setdefault(topic, []).append(fld)
+    return {k: sorted(set(v)) for k, v in out.items()}
+
+
+def read_span(reader: LogReader, start_ns: int | None, end_ns: int | None) -> dict[str, dict[str, np.ndarray]]:
+    """Read every channel the estimator needs between two times (never /truth)."""
+    span: dict[str, dict[str, np.ndarray]] = {}
+    for topic, fields in _fields_by_topic().items():
+        try:
+            cols = reader.read_columns(topic, fields, start_ns, end_ns)
+        except FieldMissingError as err:
+            raise InputDataError(f"{reader.path}: {err}") from err
+        d = {"log_time_ns": np.asarray(cols.log_time_ns)}
+        d.update({f: np.asarray(cols[f]) for f in fields})
+        span[topic] = d
+    return span
+
+
+def _check_channels(reader: LogReader) -> None:
+    have = set(reader.channels)
+    need = required_topics()
+    missing = [t for t in need if t not in have]
+    if len(missing) == len(need):
+        raise NotAShearerLogError(
+            f"{reader.path}: not a shearer log (none of the channels {', '.join(need)})")
+    if missing:
+        raise MissingChannelError(
+            f"{reader.path}: missing channel{'s' if len(missing) > 1 else ''} "
+            f"{', '.join(missing)}")
+    empty = [t for t in need if reader.channels[t].message_count == 0]
+    if empty:
+        raise MissingChannelError(f"{reader.path}: channel {empty[0]} has no messages")
+
+
+def _grid(reader: LogReader, dt: float) -> Grid:
+    firsts, lasts = [], []
+    for topic in required_topics():
+        cols = reader.read_columns(topic, ["header.stamp.sec"])
+        t = np.asarray(cols.log_time_ns)
+        firsts.append(int(t[0]))
+        lasts.append(int(t[-1]))
+    t0 = max(firsts) + int(round(dt * 1e9))
+    t1 = min(lasts) - int(round(dt * 1e9))
+    n = int((t1 - t0) // int(round(dt * 1e9)))
+    if n < 10:
+        raise InputDataError(f"{reader.path}: the channels overlap for less than {10 * dt:.2f} s")
+    return Grid(t0, dt, n)
+
+
+def estimate_log(
+    log: Path,
+    out_prefix: Path,
+    params: ShearerParams,
+    options: EstimateOptions,
+    *,
+    overwrite: bool = False,
+    progress: ProgressFn | None = None,
+) -> EstimateResult:
+    """Estimate the eight unknown forces of a shift log.
+
+    Writes ``<out_prefix>.parquet`` and ``<out_prefix>.mcap``. Raises the errors of
+    :mod:`formats.errors` and :mod:`estimator.errors`; never leaves a partial output.
+    """
+    started = time.perf_counter()
+    parquet_path = Path(f"{out_prefix}.parquet")
+    mcap_path = Path(f"{out_prefix}.mcap")
+    for p in (parquet_path, mcap_path):
+        if p.exists() and not overwrite:
+            from formats.errors import OutputExistsError
+
+            raise OutputExistsError(f"{p}: already exists (use --force to replace it)")
+    gains = options.strain_gains or tuple(params.strain.as_array())
+    with LogReader(log, allow_damaged=True) as reader:
+        _check_channels(reader)
+        grid = _grid(reader, options.dt)
+        steps_per_chunk = max(1, int(round(options.chunk_s / options.dt)))
+        n_chunks = math.ceil(grid.n_steps / steps_per_chunk)
+        dropped: dict[str, int] = {}
+
+        def chunk_at(i: int):  # type: ignore[no-untyped-def]
+            k0 = i * steps_per_chunk
+            k1 = min(grid.n_steps, k0 + steps_per_chunk)
+            t_a = int(grid.time_ns(k0)) - MARGIN_NS
+            t_b = int(grid.time_ns(k1)) + MARGIN_NS
+            span = read_span(reader, t_a, t_b)
+            prob = build_problem(span, grid, k0, k1, stiction_speed=params.skids.stiction_speed)
+            for topic, n in prob.dropped_nan.items():
+                dropped[topic] = dropped.get(topic, 0) + n
+            return prob
+
+        design = get_design(options.design)
+        if options.engine == "filterpy":
+            from .reference import FilterpyEngine
+
+            engine: Engine = FilterpyEngine(params, design, options.noise, grid, gains)
+        else:
+            engine = Engine(params, design, options.noise, grid, gains)
+        outputs: Iterator[ChunkOutput]
+        if options.smoother:
+            results = list(_smoothed(engine, chunk_at, n_chunks, progress))
+        else:
+            results = []
+            for i, out in enumerate(engine.filter(chunk_at(i) for i in range(n_chunks))):
+                results.append(out)
+                if progress:
+                    progress(i + 1, n_chunks)
+        outputs = iter(results)
+        damage = reader.damage
+        meta = _metadata(log, params, options, gains, grid, damage)
+        gated = {GROUPS[g].topic: int(c) for g, c in enumerate(engine.gated_count) if c}
+        result = _write(outputs, grid, parquet_path, mcap_path, meta, overwrite)
+    result.dropped_nan = dropped
+    result.gated = gated
+    result.damaged = None if damage is None else str(damage)
+    result.nominal_gains = options.strain_gains is None
+    result.wall_s = time.perf_counter() - started
+    result.n_steps = grid.n_steps
+    result.duration_s = grid.n_steps * grid.dt
+    return result
+
+
+def _smoothed(engine: Engine, chunk_at, n_chunks: int, progress):  # type: ignore[no-untyped-def]
+    smoothed: list[ChunkOutput | None] = [None] * n_chunks
+    for c, (_f, s) in zip(range(n_chunks - 1, -1, -1),
+                          engine.smooth(chunk_at, n_chunks, progress), strict=True):
+        smoothed[c] = s
+    return smoothed
+
+
+def _metadata(log: Path, params: ShearerParams, options: EstimateOptions, gains, grid: Grid,  # type: ignore[no-untyped-def]
+              damage) -> dict[str, str]:  # type: ignore[no-untyped-def]
+    return {
+        "schema_version": str(SCHEMA_VERSION),
+        "source_log": str(log),
+        "design": options.design,
+        "smoother": str(options.smoother).lower(),
+        "engine": options.engine,
+        "dt_s": repr(options.dt),
+        "t0_ns": str(grid.t0_ns),
+        "params_name": params.name,
+        "params_format_version": str(params.format_version),
+        "params_digest": params.digest,
+        "strain_gains": json.dumps({"K_eps_c": gains[0], "K_eps_l": gains[1],
+                                    "K_eps_r": gains[2]}),
+        "calibration": options.calibration_source,
+        "damaged": "" if damage is None else str(damage),
+    }
+
+
+UNITS = {**{f: ("N m" if f.startswith("T_") else "N") for f in FORCE_NAMES}}
+
+
+def _write(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path, mcap_path: Path,
+           meta: dict[str, str], overwrite: bool) -> EstimateResult:
+    fields = [pa.field("log_time_ns", pa.int64(), metadata={"unit": "ns since epoch, UTC"})]
+    for f in FORCE_NAMES:
+        fields.append(pa.field(f, pa.float64(), metadata={"unit": UNITS[f]}))
+    for f in FORCE_NAMES:
+        fields.append(pa.field(f"sigma_{f}", pa.float64(), metadata={"unit": UNITS[f]}))
+    fields += [
+        pa.field("theta_dl", pa.float64(), metadata={"unit": "rad, wrapped to [0, 2 pi)"}),
+        pa.field("theta_dr", pa.float64(), metadata={"unit": "rad, wrapped to [0, 2 pi)"}),
+        pa.field("face_position_m", pa.float64(), metadata={"unit": "m"}),
+        pa.field("nis", pa.float64(), metadata={"unit": "1"}),
+        pa.field("rows", pa.int16(), metadata={"unit": "measurement rows used"}),
+        pa.field("gated", pa.int32(), metadata={"unit": "bitmask of gated channels"}),
+        pa.field("gap", pa.bool_(), metadata={"unit": "true: prediction only"}),
+    ]
+    schema = pa.schema(fields, metadata={k.encode(): v.encode() for k, v in meta.items()})
+    parquet_path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{parquet_path.name}.", suffix=".tmp",
+                                    dir=parquet_path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    gap_steps = 0
+    try:
+        with pq.ParquetWriter(tmp, schema, compression="zstd") as pw, \
+                LogWriter(mcap_path, overwrite=overwrite) as mw:
+            ch = mw.add_channel("/estimate/forces", "shearer_msgs/msg/ForceEstimate",
+                                frame_id="shearer")
+            mw.add_metadata("shearer.estimate", meta)
+            for out in outputs:
+                t = grid.time_ns(np.arange(out.k0, out.k1))
+                gap = out.rows == 0
+                gap_steps += int(gap.sum())
+                cols: dict[str, Any] = {"log_time_ns": t}
+                for j, f in enumerate(FORCE_NAMES):
+                    cols[f] = out.forces[:, j]
+                for j, f in enumerate(FORCE_NAMES):
+                    cols[f"sigma_{f}"] = out.sigma[:, j]
+                cols["theta_dl"] = np.mod(out.drum_theta[:, 0], 2 * np.pi)
+                cols["theta_dr"] = np.mod(out.drum_theta[:, 1], 2 * np.pi)
+                cols["face_position_m"] = out.face_m
+                cols["nis"] = out.nis
+                cols["rows"] = out.rows.astype(np.int16)
+                cols["gated"] = out.gated.astype(np.int32)
+                cols["gap"] = gap
+                pw.write_table(pa.table(cols, schema=schema))
+                mcols = {f: out.forces[:, j] for j, f in enumerate(FORCE_NAMES)}
+                mcols.update({f"sigma_{f}": out.sigma[:, j] for j, f in enumerate(FORCE_NAMES)})
+                mcols["nis"] = out.nis
+                mcols["gap"] = gap.astype(np.uint8)
+                mw.write_columns(ch, t, mcols)
+        os.replace(tmp, parquet_path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return EstimateResult(parquet_path, mcap_path, 0, 0.0, 0.0, gap_steps=gap_steps)

@@ -1,0 +1,97 @@
+"""`shearer estimate`: offline estimation of the eight unknown forces of a shift log."""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ._common import fail, library_errors, progress, warn
+from .errors import ExitCode
+from .main import app
+
+
+class Design(str, Enum):
+    step = "step"
+    offset_sine = "offset-sine"
+    harmonic7 = "harmonic7"
+    harmonic7_step_normal = "harmonic7-step-normal"
+    harmonic7_odd = "harmonic7-odd"
+
+
+class EngineName(str, Enum):
+    numba = "numba"
+    filterpy = "filterpy"
+
+
+@app.command("estimate")
+def estimate(
+    log: Annotated[Path, typer.Argument(help="Shift log (ROS 2 MCAP).", show_default=False)],
+    design: Annotated[Design, typer.Option(
+        help="Shaping-filter design (paper Table 2 rows): step, offset-sine, harmonic7, "
+        "harmonic7-step-normal (harmonic-7 cutting loads, step normal forces), or "
+        "harmonic7-odd (adds odd drum orders for lost picks).")] = Design.harmonic7_step_normal,
+    smoother: Annotated[bool, typer.Option(
+        "--smoother/--no-smoother",
+        help="Smooth offline (look ahead); --no-smoother gives the causal filter.")] = True,
+    calibration: Annotated[Path | None, typer.Option(
+        help="Strain-gauge calibration (TOML from `shearer calibrate`); nominal gains "
+        "without it.", dir_okay=False)] = None,
+    params: Annotated[Path | None, typer.Option(
+        "--params", help="Machine parameter file (TOML); the built-in defaults without it.",
+        dir_okay=False)] = None,
+    engine: Annotated[EngineName, typer.Option(
+        help="numba (compiled, default) or filterpy (reference EKF, causal only, slow)."
+    )] = EngineName.numba,
+    step_s: Annotated[float, typer.Option(
+        "--step", min=0.005, max=0.05,
+        help="Estimator step [s]; every sample is modelled at its own time.")] = 0.02,
+    output: Annotated[Path | None, typer.Option(
+        "-o", "--output",
+        help="Output prefix: writes PREFIX.parquet and PREFIX.mcap [default: the log's "
+        "stem plus .estimate, in the current directory].")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace existing outputs.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Estimate F_n, F_x, F_y and T_c of both drums from the sensors of LOG."""
+    from estimator.pipeline import EstimateOptions, estimate_log
+    from model.params import load_params
+
+    prefix = output if output is not None else Path.cwd() / f"{log.stem}.estimate"
+    with library_errors():
+        machine = load_params(params)
+        gains, source = None, "nominal"
+        if calibration is not None:
+            from calibrate.calibration_file import read_calibration
+
+            cal = read_calibration(calibration)
+            gains, source = cal.gains, str(calibration)
+        try:
+            options = EstimateOptions(design=design.value, smoother=smoother, dt=step_s,
+                                      engine=engine.value, strain_gains=gains,
+                                      calibration_source=source)
+        except ValueError as err:
+            fail(str(err), ExitCode.USAGE)
+        with progress("estimate", 1.0, quiet=quiet) as bar:
+            result = estimate_log(log, prefix, machine, options, overwrite=force,
+                                  progress=bar)
+    if calibration is None:
+        warn("no --calibration given: used the nominal strain gains of "
+             f"{machine.source} (forces that lean on the strains may be biased)")
+    for topic, n in result.dropped_nan.items():
+        warn(f"{log}: {topic}: skipped {n} samples with NaN or infinite values")
+    for topic, n in result.gated.items():
+        warn(f"{log}: {topic}: {n} updates rejected as outliers (innovation gate)")
+    if result.gap_steps:
+        warn(f"{log}: {result.gap_steps} steps without measurements (prediction only, "
+             "flagged in the output column 'gap')")
+    if not quiet:
+        speed = result.duration_s / max(result.wall_s, 1e-9)
+        typer.echo(f"wrote {result.parquet} and {result.mcap}: {result.n_steps} steps, "
+                   f"{result.duration_s:.1f} s of log in {result.wall_s:.1f} s "
+                   f"({speed:.0f}x real time)", err=True)
+    if result.damaged:
+        warn(f"{log}: damaged: {result.damaged}; processed the readable part")
+        raise typer.Exit(int(ExitCode.DAMAGED))
