@@ -33,7 +33,8 @@ from .errors import InputDataError, MissingChannelError, NotAShearerLogError
 from .noise import DEFAULT_TUNING, EkfNoise
 from .problem import GROUPS, INPUT_FIELDS, Grid, build_problem
 
-__all__ = ["EstimateOptions", "EstimateResult", "estimate_log", "read_span", "required_topics"]
+__all__ = ["EngineRun", "EstimateOptions", "EstimateResult", "estimate_log", "read_span",
+           "required_topics", "run_engine"]
 
 ProgressFn = Callable[[float, float], None]
 MARGIN_NS = 200_000_000
@@ -162,46 +163,12 @@ def estimate_log(
             from formats.errors import OutputExistsError
 
             raise OutputExistsError(f"{p}: already exists (use --force to replace it)")
-    gains = options.strain_gains or tuple(params.strain.as_array())
     with LogReader(log, allow_damaged=True) as reader:
-        _check_channels(reader)
-        grid = _grid(reader, options.dt)
-        steps_per_chunk = max(1, int(round(options.chunk_s / options.dt)))
-        n_chunks = math.ceil(grid.n_steps / steps_per_chunk)
-        dropped: dict[str, int] = {}
-
-        def chunk_at(i: int):  # type: ignore[no-untyped-def]
-            k0 = i * steps_per_chunk
-            k1 = min(grid.n_steps, k0 + steps_per_chunk)
-            t_a = int(grid.time_ns(k0)) - MARGIN_NS
-            t_b = int(grid.time_ns(k1)) + MARGIN_NS
-            span = read_span(reader, t_a, t_b)
-            prob = build_problem(span, grid, k0, k1, stiction_speed=params.skids.stiction_speed)
-            for topic, n in prob.dropped_nan.items():
-                dropped[topic] = dropped.get(topic, 0) + n
-            return prob
-
-        design = get_design(options.design)
-        if options.engine == "filterpy":
-            from .reference import FilterpyEngine
-
-            engine: Engine = FilterpyEngine(params, design, options.noise, grid, gains)
-        else:
-            engine = Engine(params, design, options.noise, grid, gains)
-        outputs: Iterator[ChunkOutput]
-        if options.smoother:
-            results = list(_smoothed(engine, chunk_at, n_chunks, progress))
-        else:
-            results = []
-            for i, out in enumerate(engine.filter(chunk_at(i) for i in range(n_chunks))):
-                results.append(out)
-                if progress:
-                    progress(i + 1, n_chunks)
-        outputs = iter(results)
-        damage = reader.damage
-        meta = _metadata(log, params, options, gains, grid, damage)
-        gated = {GROUPS[g].topic: int(c) for g, c in enumerate(engine.gated_count) if c}
-        result = _write(outputs, grid, parquet_path, mcap_path, meta, overwrite)
+        run = run_engine(reader, params, options, progress=progress)
+        meta = _metadata(log, params, options, run.gains, run.grid, run.damage)
+        outputs = run.smoothed if options.smoother else run.filtered
+        result = _write(iter(outputs), run.grid, parquet_path, mcap_path, meta, overwrite)
+    dropped, gated, damage, grid = run.dropped, run.gated, run.damage, run.grid
     result.dropped_nan = dropped
     result.gated = gated
     result.damaged = None if damage is None else str(damage)
@@ -212,12 +179,64 @@ def estimate_log(
     return result
 
 
-def _smoothed(engine: Engine, chunk_at, n_chunks: int, progress):  # type: ignore[no-untyped-def]
+@dataclass(slots=True)
+class EngineRun:
+    """What one pass of the engine over a log produced (outputs in time order)."""
+
+    grid: Grid
+    gains: tuple[float, ...]
+    filtered: list[ChunkOutput]
+    smoothed: list[ChunkOutput]
+    dropped: dict[str, int]
+    gated: dict[str, int]
+    damage: Any
+
+
+def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOptions, *,
+               progress: ProgressFn | None = None) -> EngineRun:
+    """Run the filter (and the smoother, if asked) over every chunk of a log."""
+    _check_channels(reader)
+    gains = tuple(options.strain_gains or params.strain.as_array())
+    grid = _grid(reader, options.dt)
+    steps_per_chunk = max(1, int(round(options.chunk_s / options.dt)))
+    n_chunks = math.ceil(grid.n_steps / steps_per_chunk)
+    dropped: dict[str, int] = {}
+    counted: set[int] = set()
+
+    def chunk_at(i: int):  # type: ignore[no-untyped-def]
+        k0 = i * steps_per_chunk
+        k1 = min(grid.n_steps, k0 + steps_per_chunk)
+        t_a = int(grid.time_ns(k0)) - MARGIN_NS
+        t_b = int(grid.time_ns(k1)) + MARGIN_NS
+        span = read_span(reader, t_a, t_b)
+        prob = build_problem(span, grid, k0, k1, stiction_speed=params.skids.stiction_speed)
+        if i not in counted:
+            counted.add(i)
+            for topic, n in prob.dropped_nan.items():
+                dropped[topic] = dropped.get(topic, 0) + n
+        return prob
+
+    design = get_design(options.design)
+    if options.engine == "filterpy":
+        from .reference import FilterpyEngine
+
+        engine: Engine = FilterpyEngine(params, design, options.noise, grid, gains)
+    else:
+        engine = Engine(params, design, options.noise, grid, gains)
+    filtered: list[ChunkOutput | None] = [None] * n_chunks
     smoothed: list[ChunkOutput | None] = [None] * n_chunks
-    for c, (_f, s) in zip(range(n_chunks - 1, -1, -1),
-                          engine.smooth(chunk_at, n_chunks, progress), strict=True):
-        smoothed[c] = s
-    return smoothed
+    if options.smoother:
+        for c, (f, s) in zip(range(n_chunks - 1, -1, -1),
+                             engine.smooth(chunk_at, n_chunks, progress), strict=True):
+            filtered[c], smoothed[c] = f, s
+    else:
+        for i, out in enumerate(engine.filter(chunk_at(i) for i in range(n_chunks))):
+            filtered[i] = out
+            if progress:
+                progress(i + 1, n_chunks)
+    gated = {GROUPS[g].topic: int(c) for g, c in enumerate(engine.gated_count) if c}
+    return EngineRun(grid, gains, [f for f in filtered if f is not None],
+                     [s for s in smoothed if s is not None], dropped, gated, reader.damage)
 
 
 def _metadata(log: Path, params: ShearerParams, options: EstimateOptions, gains, grid: Grid,  # type: ignore[no-untyped-def]

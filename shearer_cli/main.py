@@ -42,7 +42,7 @@ def _register() -> None:
     # Commands register themselves; importing them here keeps main.py the one entry point.
     from importlib import import_module
 
-    for name in ("simulate", "estimate", "calibrate", "report", "recover"):
+    for name in ("simulate", "estimate", "evaluate", "calibrate", "report", "recover"):
         try:
             import_module(f"shearer_cli.cmd_{name}")
         except ModuleNotFoundError as err:

@@ -1,0 +1,116 @@
+r"""`shearer evaluate`: the paper's Table 2 for a log that carries ground truth.
+
+For each design the engine runs once; the filter's and the smoother's estimates are
+compared with ``/truth/forces`` (interpolated to the estimator's step times) over the
+steady state.
+
+Steady state is chosen from the *sensor* data, never from the truth: it starts 20 s
+after the cutter drive torques of both drums first exceed half of their median over the
+last half of the log (the drums are engaged and the start-up transient has passed) and
+ends 2 s before the log ends (where the smoother has no future to look at), and only
+steps where the haulage speed is within 20 % of its median over that span count.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from formats import LogReader
+from formats.errors import ChannelNotFoundError
+from model.params import ShearerParams
+from model.plant import FORCE_NAMES
+
+from .errors import InputDataError
+from .pipeline import EstimateOptions, EngineRun, run_engine
+
+__all__ = ["DesignScore", "evaluate_log", "steady_mask"]
+
+
+@dataclass(frozen=True, slots=True)
+class DesignScore:
+    design: str
+    variant: str                 # "filter" or "smoother"
+    fiducial_mean: tuple[float, ...]
+    mean_error_pct: tuple[float, ...]
+    rmse_pct: tuple[float, ...]
+    wall_s: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"design": self.design, "variant": self.variant,
+                "fiducial_mean": dict(zip(FORCE_NAMES, self.fiducial_mean, strict=True)),
+                "mean_error_pct": dict(zip(FORCE_NAMES, self.mean_error_pct, strict=True)),
+                "rmse_pct": dict(zip(FORCE_NAMES, self.rmse_pct, strict=True)),
+                "wall_s": self.wall_s}
+
+
+def steady_mask(reader: LogReader, t_ns: np.ndarray) -> np.ndarray:
+    """Steady-state steps (see the module docstring), from the sensors only."""
+    cut = reader.read_columns("/cutter", ["torque_left_nm", "torque_right_nm"])
+    tc = np.asarray(cut.log_time_ns)
+    torque = np.minimum(np.abs(cut["torque_left_nm"]), np.abs(cut["torque_right_nm"]))
+    half = tc >= tc[0] + (tc[-1] - tc[0]) // 2
+    engaged = np.nonzero(torque > 0.5 * np.median(torque[half]))[0]
+    if engaged.size == 0:
+        raise InputDataError(f"{reader.path}: the drums never cut: no steady state")
+    t_start = tc[engaged[0]] + 20_000_000_000
+    t_end = tc[-1] - 2_000_000_000
+    hau = reader.read_columns("/haulage", ["speed_m_s"])
+    th = np.asarray(hau.log_time_ns)
+    v = np.interp(t_ns, th, np.asarray(hau["speed_m_s"]))
+    inside = (t_ns >= t_start) & (t_ns <= t_end)
+    if not inside.any():
+        raise InputDataError(f"{reader.path}: too short: no steady state after start-up")
+    v_med = np.median(v[inside])
+    return inside & (np.abs(v - v_med) <= 0.2 * abs(v_med))
+
+
+def _truth(reader: LogReader, t_ns: np.ndarray) -> np.ndarray:
+    try:
+        cols = reader.read_columns("/truth/forces", list(FORCE_NAMES))
+    except ChannelNotFoundError as err:
+        raise InputDataError(f"{reader.path}: no /truth/forces: evaluation needs a "
+                             "simulated log with ground truth") from err
+    tt = np.asarray(cols.log_time_ns)
+    return np.column_stack([np.interp(t_ns, tt, np.asarray(cols[f])) for f in FORCE_NAMES])
+
+
+def _score(run: EngineRun, variant: str, truth: np.ndarray, mask: np.ndarray, design: str,
+           wall: float) -> DesignScore:
+    outs = run.smoothed if variant == "smoother" else run.filtered
+    est = np.concatenate([o.forces for o in outs])
+    err = est[mask] - truth[mask]
+    mean = truth[mask].mean(axis=0)
+    scale = np.abs(mean)
+    return DesignScore(design, variant, tuple(mean.tolist()),
+                       tuple((100 * err.mean(axis=0) / scale).tolist()),
+                       tuple((100 * np.sqrt((err ** 2).mean(axis=0)) / scale).tolist()), wall)
+
+
+def evaluate_log(log: Path, params: ShearerParams, designs: Sequence[str], *,
+                 strain_gains: tuple[float, float, float] | None = None,
+                 dt: float = 0.02, progress=None) -> list[DesignScore]:  # type: ignore[no-untyped-def]
+    """Table 2 rows (filter and smoother) for each design."""
+    import time
+
+    scores: list[DesignScore] = []
+    with LogReader(log, allow_damaged=False) as reader:
+        for i, design in enumerate(designs):
+            options = EstimateOptions(design=design, smoother=True, dt=dt,
+                                      strain_gains=strain_gains)
+            started = time.perf_counter()
+            run = run_engine(reader, params, options)
+            wall = time.perf_counter() - started
+            t_ns = run.grid.time_ns(np.arange(run.grid.n_steps))
+            if i == 0:
+                mask = steady_mask(reader, t_ns)
+                truth = _truth(reader, t_ns)
+            for variant in ("filter", "smoother"):
+                scores.append(_score(run, variant, truth, mask, design, wall))
+            if progress:
+                progress(i + 1, len(designs))
+    return scores

@@ -1,0 +1,67 @@
+"""`shearer evaluate`: Table 2 of the paper for a simulated log with ground truth."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ._common import fail, library_errors, progress
+from .errors import ExitCode
+from .main import app
+
+
+@app.command("evaluate")
+def evaluate(
+    log: Annotated[Path, typer.Argument(help="Simulated shift log with /truth channels.",
+                                        show_default=False)],
+    designs: Annotated[str, typer.Option(
+        help="Comma-separated designs, or 'all'.")] = "all",
+    calibration: Annotated[Path | None, typer.Option(
+        help="Strain-gauge calibration (TOML); nominal gains without it.",
+        dir_okay=False)] = None,
+    params: Annotated[Path | None, typer.Option(
+        "--params", help="Machine parameter file (TOML).", dir_okay=False)] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON on stdout.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Mean error and RMSE of every force, as % of its fiducial mean, over the steady state.
+
+    Steady state: from 20 s after both drums engage (drive torque above half its late
+    median) to 2 s before the end, where the haulage speed is within 20 % of its median.
+    """
+    from estimator.evaluate import evaluate_log
+    from model.params import load_params
+    from model.plant import FORCE_NAMES
+    from model.shaping import DESIGNS
+
+    names = list(DESIGNS) if designs == "all" else [d.strip() for d in designs.split(",")]
+    unknown = [d for d in names if d not in DESIGNS]
+    if unknown:
+        fail(f"unknown design {unknown[0]!r}; choose from {', '.join(DESIGNS)} or all",
+             ExitCode.USAGE)
+    with library_errors():
+        machine = load_params(params)
+        gains = None
+        if calibration is not None:
+            from calibrate.calibration_file import read_calibration
+
+            gains = read_calibration(calibration).gains
+        with progress("evaluate", len(names), quiet=quiet or as_json) as bar:
+            scores = evaluate_log(log, machine, names, strain_gains=gains, progress=bar)
+    if as_json:
+        typer.echo(json.dumps({"log": str(log), "scores": [s.as_dict() for s in scores]},
+                              indent=2))
+        return
+    units = {f: ("kNm" if f.startswith("T_") else "kN") for f in FORCE_NAMES}
+    head = "".join(f"{f:>9}" for f in FORCE_NAMES)
+    typer.echo(f"{'':34}{head}")
+    mean = scores[0].fiducial_mean
+    typer.echo(f"{'fiducial mean':34}" + "".join(
+        f"{m / 1e3:>6.1f}{units[f]:>3}" for f, m in zip(FORCE_NAMES, mean, strict=True)))
+    for s in scores:
+        label = f"{s.design} ({s.variant})"
+        typer.echo(f"{label[:26]:26}{'mean %':>8}" + "".join(f"{v:>9.2f}" for v in s.mean_error_pct))
+        typer.echo(f"{'':26}{'RMSE %':>8}" + "".join(f"{v:>9.2f}" for v in s.rmse_pct))
