@@ -314,6 +314,8 @@ class LogReader:
 
     def _lost(self, chunk: ChunkRef, err: DamagedLogError) -> None:
         counts = chunk.counts
+        if counts is None and chunk.message_index_offsets:
+            counts = self._index_counts(chunk)
         exact = counts is not None
         lost = sum(counts.values()) if counts else 0
         self._damage.add(
@@ -324,6 +326,22 @@ class LogReader:
             messages_lost=lost,
             exact=exact,
         )
+
+    def _index_counts(self, chunk: ChunkRef, f: BinaryIO | None = None) -> dict[int, int] | None:
+        """Messages per channel in a chunk, from its message index records (or None)."""
+        if f is None:
+            with self._path.open("rb") as g:
+                return self._index_counts(chunk, g)
+        counts: dict[int, int] = {}
+        for cid, offset in chunk.message_index_offsets.items():
+            f.seek(offset)
+            head = f.read(15)
+            if len(head) < 15 or head[0] != Op.MESSAGE_INDEX:
+                return None
+            if int.from_bytes(head[9:11], "little") != cid:
+                return None
+            counts[cid] = int.from_bytes(head[11:15], "little") // 16
+        return counts
 
     def _loaded(
         self, chunks: Sequence[ChunkRef]
@@ -763,17 +781,12 @@ class LogReader:
                 if chunk.counts is not None:
                     total += chunk.counts.get(cid, 0)
                     continue
-                offset = chunk.message_index_offsets.get(cid)
-                if offset is None:
+                if cid not in chunk.message_index_offsets:
                     return None
-                f.seek(offset)
-                head = f.read(15)
-                if len(head) < 15 or head[0] != Op.MESSAGE_INDEX:
+                counts = self._index_counts(chunk, f)
+                if counts is None:
                     return None
-                length = int.from_bytes(head[11:15], "little")
-                if int.from_bytes(head[9:11], "little") != cid or length % 16:
-                    return None
-                total += length // 16
+                total += counts.get(cid, 0)
         return total
 
     def _fill(
