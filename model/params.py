@@ -284,6 +284,8 @@ class GeologyParams(_Section):
     band_length_max: float = _p(doc="longest band along the face [m]")
     band_taper: float = _p(doc="length over which a band's depth ramps in and out [m]")
     sandstone_fraction: float = _p("fraction", "share of bands in sandstone (rest shale) [-]")
+    ply_thickness: float = _p(doc="vertical correlation length of the coal's plies [m]")
+    ply_share: float = _p("fraction", "share of the hardness log-variance across the plies [-]")
 
 
 @dataclass(frozen=True, slots=True)

@@ -97,7 +97,9 @@ F_HARD = 5         # coal hardness multiplier (lognormal) [-]
 F_ROOF_PLAN = 6    # horizon-control target for the leading drum's top [m]
 F_FLOOR_PLAN = 7   # ... for the trailing drum's bottom [m]
 F_BENCH = 8        # top of what the leading drum left on this pass [m]
-N_FACE = 9
+F_PLY = 9          # ply hardness multiplier by height above the planned floor: cell i at
+                   # height i dx (the seam's layering; same step as the face grid) [-]
+N_FACE = 10
 
 # --- pass vector ``ps`` -----------------------------------------------------------------
 P_DIR = 0          # +1 cutting towards +x (right drum leads), -1 towards -x
@@ -306,7 +308,8 @@ def cut_drum(d: int, X_c: float, Y_c: float, theta_d: float, t: float, leading: 
       zero outside the uncut material: web engagement ``g_j`` of the line by its axial
       position against the sump taper, and for the trailing drum only below the bench
       the leading drum left;
-    - :math:`F_c = K_c\,\mathrm{ratio}\,\eta(x)\, s_j g_j h\, m + F_{edge} g_j`,
+    - :math:`F_c = K_c\,\mathrm{ratio}\,\eta(x)\,\eta_p(y)\, s_j g_j h\, m + F_{edge} g_j`
+      (:math:`\eta_p` the ply multiplier, coal only),
       :math:`F_n = r_n F_c` with :math:`r_n` of the material plus wear; material at the
       tip from its height against the roof and floor horizons;
     - the pick force on the drum, global axes, is
@@ -344,7 +347,13 @@ def cut_drum(d: int, X_c: float, Y_c: float, theta_d: float, t: float, leading: 
         si_g = st * lac_cos[i] + ct * lac_sin[i]      # sin(theta_i)
         c_i = direction * ci_g
         if c_i > 0.0 and pk[K_PREV, d, i] <= 0.0:
-            # The pick enters the front half: a new engagement.
+            # The pick enters the front half: a new engagement. Its chip-breakage draw
+            # is taken even when the pick is lost, so runs with and without a fault
+            # share their random numbers engagement by engagement.
+            k = rnd_idx[d] % n_rand
+            rnd_idx[d] += 1
+            sig = cv[C_CHIP_SIG]
+            pk[K_MULT, d, i] = np.exp(sig * rnd[d, k] - 0.5 * sig * sig)
             if t >= lost_time[d, i]:
                 pk[K_ACTIVE, d, i] = 0.0
             else:
@@ -354,10 +363,6 @@ def cut_drum(d: int, X_c: float, Y_c: float, theta_d: float, t: float, leading: 
                     pk[K_FEED, d, i] = f
                 else:
                     pk[K_FEED, d, i] = 0.0
-                k = rnd_idx[d] % n_rand
-                rnd_idx[d] += 1
-                sig = cv[C_CHIP_SIG]
-                pk[K_MULT, d, i] = np.exp(sig * rnd[d, k] - 0.5 * sig * sig)
                 pk[K_ACTIVE, d, i] = 1.0
         elif c_i <= 0.0:
             pk[K_ACTIVE, d, i] = 0.0
@@ -398,6 +403,9 @@ def cut_drum(d: int, X_c: float, Y_c: float, theta_d: float, t: float, leading: 
                 floor_depth = floor - y_t
                 floor_mat = code
         K = cv[C_KC] * ratio * face[F_HARD, ig]
+        if ratio == 1.0:
+            floor_plan, _ = grid_interp(face[F_FLOOR_PLAN], x_t, cv)
+            K *= face[F_PLY, grid_index(cv[C_GX0] + y_t - floor_plan, cv, n_grid)]
         F_c = K * line_w[j] * g * h * pk[K_MULT, d, i] + cv[C_FEDGE] * g
         F_n = (r_n + r_n_wear) * F_c
         Fx += F_c * sigma * si_g - F_n * ci_g

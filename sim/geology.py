@@ -14,8 +14,9 @@ the global frame: ``x`` along the face (0 at the maingate), ``y`` up.
   ``band_taper`` at both ends. Rock is shale or sandstone (``ratio_shale``,
   ``ratio_sandstone`` times the coal's ``K_c``; physics.md).
 - Coal hardness is a lognormal multiplier with coefficient of variation ``hardness_cov``
-  and exponential correlation length ``hardness_length`` (domain-facts 2.3), drawn anew
-  for every web.
+  (domain-facts 2.3), split between the seam's plies (layers across the cutting height,
+  ``ply_share`` of the log-variance, ``ply_thickness`` thick) and a field along the face
+  (correlation length ``hardness_length``, drawn anew for every web).
 """
 
 from __future__ import annotations
@@ -30,7 +31,15 @@ from model.params import ShearerParams
 
 from . import _kernels as kern
 
-__all__ = ["MATERIAL_CODES", "Band", "Face", "build_face", "hardness_profile", "random_bands"]
+__all__ = [
+    "MATERIAL_CODES",
+    "Band",
+    "Face",
+    "build_face",
+    "hardness_profile",
+    "ply_profile",
+    "random_bands",
+]
 
 #: Material codes stored in the face grid (0 = coal).
 MATERIAL_CODES: dict[str, int] = {"coal": 0, "shale": 1, "sandstone": 2}
@@ -79,24 +88,48 @@ def _band_shape(x: np.ndarray, band: Band, taper: float) -> np.ndarray:
     return 0.5 - 0.5 * np.cos(math.pi * np.minimum(up, down))
 
 
-def hardness_profile(n: int, params: ShearerParams, rng: np.random.Generator) -> np.ndarray:
-    r"""Lognormal hardness multipliers with unit mean on ``n`` grid cells.
+def _lognormal_ar1(n: int, step: float, length: float, log_var: float,
+                   rng: np.random.Generator) -> np.ndarray:
+    r"""Unit-mean lognormal field on a grid: AR(1) Gaussian, exponential correlation.
 
-    An AR(1) Gaussian field :math:`g_i = \rho g_{i-1} + \sqrt{1-\rho^2}\,\epsilon_i`,
-    :math:`\rho = e^{-\Delta x/\ell}` (exponential correlation, length :math:`\ell`), then
-    :math:`\eta = \exp(\sigma g - \sigma^2/2)` with :math:`\sigma^2 = \ln(1 + CoV^2)`.
+    :math:`g_i = \rho g_{i-1} + \sqrt{1-\rho^2}\,\epsilon_i`, :math:`\rho = e^{-\Delta/\ell}`,
+    then :math:`\eta = \exp(\sigma g - \sigma^2/2)` with :math:`\sigma^2` = ``log_var``.
     """
-    cut = params.cutting
-    sigma = math.sqrt(math.log1p(cut.hardness_cov**2))
-    rho = math.exp(-params.geology.grid_step / cut.hardness_length)
+    sigma = math.sqrt(log_var)
+    rho = math.exp(-step / length)
     eps = rng.standard_normal(n)
     g = np.empty(n)
     g[0] = eps[0]
     a = math.sqrt(1.0 - rho * rho)
-    # A first-order recursion: a short loop over the grid (a few thousand cells per web).
+    # A first-order recursion: a short loop over the grid (a few thousand cells).
     for i in range(1, n):
         g[i] = rho * g[i - 1] + a * eps[i]
     return np.asarray(np.exp(sigma * g - 0.5 * sigma * sigma))
+
+
+def hardness_profile(n: int, params: ShearerParams, rng: np.random.Generator) -> np.ndarray:
+    r"""Along-face hardness multipliers (unit mean) of one web on ``n`` grid cells.
+
+    Coal hardness is lognormal with :math:`\sigma^2 = \ln(1 + CoV^2)` in all; the share
+    ``1 - ply_share`` of that log-variance varies along the face with correlation length
+    ``hardness_length``, the rest across the plies (:func:`ply_profile`).
+    """
+    log_var = math.log1p(params.cutting.hardness_cov**2) * (1.0 - params.geology.ply_share)
+    return _lognormal_ar1(n, params.geology.grid_step, params.cutting.hardness_length,
+                          log_var, rng)
+
+
+def ply_profile(n: int, params: ShearerParams, rng: np.random.Generator) -> np.ndarray:
+    r"""Hardness multipliers of the seam's plies by height above the planned floor.
+
+    Coal seams are layered: the plies run along the face, so a drum cuts the same
+    layers all along it and averages them over its cutting height, while each pick
+    meets them at fixed drum angles. Carries ``ply_share`` of the hardness log-variance
+    with vertical correlation length ``ply_thickness``.
+    """
+    log_var = math.log1p(params.cutting.hardness_cov**2) * params.geology.ply_share
+    return _lognormal_ar1(n, params.geology.grid_step, params.geology.ply_thickness,
+                          log_var, rng)
 
 
 def random_bands(params: ShearerParams, rng: np.random.Generator) -> tuple[Band, ...]:
@@ -160,6 +193,7 @@ def build_face(params: ShearerParams, bands: tuple[Band, ...],
     rows[kern.F_HARD] = hardness_profile(n, params, rng)
     rows[kern.F_ROOF_PLAN] = roof_plan
     rows[kern.F_FLOOR_PLAN] = floor_mine
+    rows[kern.F_PLY] = ply_profile(n, params, rng)
     face = Face(x0_m=x0, dx_m=geo.grid_step, rows=rows, bands=bands)
     face.reset_bench(params)
     return face
