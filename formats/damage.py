@@ -76,13 +76,13 @@ class DamageTracker:
         self.messages_lost = 0
         self.exact = True
         self.problems: list[str] = []
-        self._seen: set[tuple[str, int]] = set()
+        self._seen: set[tuple[object, ...]] = set()
 
     def add(
         self,
         problem: str,
         *,
-        key: tuple[str, int] | None = None,
+        key: tuple[object, ...] | None = None,
         bytes_lost: int = 0,
         chunks_lost: int = 0,
         messages_lost: int = 0,

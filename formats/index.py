@@ -250,10 +250,13 @@ class _Builder:
         footer = self.read_footer()
         if footer is not None:
             summary_start, _summary_offset_start, crc = footer
+            footer_offset = self.size - rec.FOOTER_RECORD_SIZE - 8
             if summary_start == 0:
-                self.scan(self.size - rec.FOOTER_RECORD_SIZE - 8, footer_ok=True)
+                self.scan(footer_offset, footer_ok=True)
             elif not self.read_summary(summary_start, crc):
-                self.scan(summary_start, footer_ok=True)
+                # The data section ends at the summary, if the footer can be believed.
+                ok = self.data_start <= summary_start <= footer_offset
+                self.scan(summary_start if ok else footer_offset, footer_ok=True)
         else:
             if not self.allow_damaged:
                 raise TruncatedLogError(
@@ -442,6 +445,7 @@ class _Builder:
 
     def scan(self, limit: int, *, footer_ok: bool) -> None:
         """Walk the data section record by record, from the Header to ``limit``."""
+        limit = min(limit, self.size)
         idx = self.index
         idx.has_summary = False
         idx.schemas, idx.channels, idx.chunks, idx.metadata = {}, {}, [], {}

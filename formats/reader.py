@@ -503,7 +503,7 @@ class LogReader:
                     return
                 _t, coff, _off, k = heap[0]
                 items = lists[k]
-                log_time, _rec, cid, payload = items[positions[k]]
+                log_time, rec_offset, cid, payload = items[positions[k]]
                 positions[k] += 1
                 if positions[k] < len(items):
                     nxt = items[positions[k]]
@@ -520,7 +520,7 @@ class LogReader:
                     )
                     if not self._allow_damaged:
                         raise MessageDecodeError(detail) from err
-                    self._damage.add(detail, messages_lost=1)
+                    self._damage.add(detail, key=("message", coff, rec_offset), messages_lost=1)
                     continue
                 yield ids[cid], log_time, message
         finally:
@@ -657,7 +657,7 @@ class LogReader:
                 )
                 if not self._allow_damaged:
                     raise MessageDecodeError(detail) from err
-                self._damage.add(detail, messages_lost=1)
+                self._damage.add(detail, key=("message", chunk.offset, offset), messages_lost=1)
                 continue
             times.append(log_time)
             offsets.append(offset)
@@ -834,8 +834,10 @@ class LogReader:
         """Read one topic as columns in time batches, with bounded memory.
 
         Batch ``k`` holds ``t0 + k * batch_ns <= log_time_ns < t0 + (k + 1) * batch_ns``,
-        where ``t0`` is ``start_ns`` or else the topic's first log time; batches without
-        messages are skipped. Concatenated, the batches equal :meth:`read_columns`.
+        where ``t0`` is ``start_ns``, or else the start time of the topic's first chunk
+        (its first log time in logs written by :class:`~formats.LogWriter`); batches
+        without messages are skipped. Concatenated, the batches equal
+        :meth:`read_columns`. Memory holds about one chunk and one batch.
 
         Parameters
         ----------
