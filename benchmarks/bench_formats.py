@@ -24,21 +24,53 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from formats import LogReader, LogWriter  # noqa: E402
+from formats import LogReader, LogWriter
 
 T0_NS = 1_700_000_000_000_000_000
 #: (topic, type, share of the messages, period [ns], columns written)
 CHANNELS = [
-    ("/truth/forces", "shearer_msgs/msg/TruthForces", 0.4, 5_000_000,
-     ["F_nl", "F_nr", "F_xl", "F_xr", "F_yl", "F_yr", "T_cl", "T_cr", "F_fl", "F_fr"]),
-    ("/imu/arm_left", "sensor_msgs/msg/Imu", 0.2, 5_000_000,
-     ["angular_velocity.x", "angular_velocity.y", "angular_velocity.z",
-      "linear_acceleration.x", "linear_acceleration.y", "linear_acceleration.z"]),
-    ("/cutter", "shearer_msgs/msg/Cutter", 0.2, 10_000_000,
-     ["angle_left_rad", "angle_right_rad", "speed_left_rad_s", "speed_right_rad_s",
-      "torque_left_nm", "torque_right_nm"]),
-    ("/haulage", "shearer_msgs/msg/Haulage", 0.2, 10_000_000,
-     ["speed_m_s", "force_left_n", "force_right_n", "face_position_m"]),
+    (
+        "/truth/forces",
+        "shearer_msgs/msg/TruthForces",
+        0.4,
+        5_000_000,
+        ["F_nl", "F_nr", "F_xl", "F_xr", "F_yl", "F_yr", "T_cl", "T_cr", "F_fl", "F_fr"],
+    ),
+    (
+        "/imu/arm_left",
+        "sensor_msgs/msg/Imu",
+        0.2,
+        5_000_000,
+        [
+            "angular_velocity.x",
+            "angular_velocity.y",
+            "angular_velocity.z",
+            "linear_acceleration.x",
+            "linear_acceleration.y",
+            "linear_acceleration.z",
+        ],
+    ),
+    (
+        "/cutter",
+        "shearer_msgs/msg/Cutter",
+        0.2,
+        10_000_000,
+        [
+            "angle_left_rad",
+            "angle_right_rad",
+            "speed_left_rad_s",
+            "speed_right_rad_s",
+            "torque_left_nm",
+            "torque_right_nm",
+        ],
+    ),
+    (
+        "/haulage",
+        "shearer_msgs/msg/Haulage",
+        0.2,
+        10_000_000,
+        ["speed_m_s", "force_left_n", "force_right_n", "face_position_m"],
+    ),
 ]
 
 
@@ -66,8 +98,10 @@ def write_log(path: Path, n_total: int, *, block: int) -> tuple[float, float]:
     t0 = time.perf_counter()
     ten = 0.0
     with LogWriter(path, overwrite=True) as w:
-        ids = {topic: w.add_channel(topic, msgtype, frame_id=topic.strip("/").replace("/", "_"))
-               for topic, msgtype, *_ in CHANNELS}
+        ids = {
+            topic: w.add_channel(topic, msgtype, frame_id=topic.strip("/").replace("/", "_"))
+            for topic, msgtype, *_ in CHANNELS
+        }
         n_max = max(len(t) for t, _ in data.values())
         for start in range(0, n_max, block):  # interleave the channels, block by block
             for topic, (t, cols) in data.items():
@@ -75,14 +109,18 @@ def write_log(path: Path, n_total: int, *, block: int) -> tuple[float, float]:
                 if start >= stop:
                     continue
                 s0 = time.perf_counter()
-                w.write_columns(ids[topic], t[start:stop], {k: v[start:stop] for k, v in cols.items()})
+                w.write_columns(
+                    ids[topic], t[start:stop], {k: v[start:stop] for k, v in cols.items()}
+                )
                 if topic == "/truth/forces":
                     ten += time.perf_counter() - s0
     return time.perf_counter() - t0, ten
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--messages", type=int, default=1_000_000)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--block", type=int, default=20_000, help="rows per write_columns call")
@@ -97,8 +135,10 @@ def main() -> None:
         size_mb = path.stat().st_size / 1e6
         print(f"log: {n} messages on {len(CHANNELS)} channels, {size_mb:.1f} MB")
         print(f"write_columns (all channels, incl. close): {n / write_s / 1e6:6.2f} M msg/s")
-        print(f"write_columns (TruthForces, 10 floats)   : {n_ten / ten_s / 1e6:6.2f} M msg/s"
-              " (encoding + chunking; compression overlaps on a worker thread)")
+        print(
+            f"write_columns (TruthForces, 10 floats)   : {n_ten / ten_s / 1e6:6.2f} M msg/s"
+            " (encoding + chunking; compression overlaps on a worker thread)"
+        )
 
         topics = list(reader.channels)
         generic_msgs_s = best_of(1, lambda: sum(1 for _ in reader.messages()))
@@ -118,14 +158,19 @@ def main() -> None:
         }
         for name, r in rate.items():
             print(f"{name:34s}: {r / 1e6:7.3f} M msg/s  ({1e6 / r:7.3f} us/msg)")
-        print(f"fast path / generic messages()    : {rate['fast read_columns() all fields'] / rate['generic messages()']:5.1f} x")
-        print(f"fast path / generic read_columns  : {rate['fast read_columns() all fields'] / rate['generic read_columns(fast=False)']:5.1f} x")
+        fast = rate["fast read_columns() all fields"]
+        print(f"fast path / generic messages()    : {fast / rate['generic messages()']:5.1f} x")
+        ratio = fast / rate["generic read_columns(fast=False)"]
+        print(f"fast path / generic read_columns  : {ratio:5.1f} x")
         # Per-channel fast-path rates (bigger messages cost more to decompress).
         for t in topics:
             k = reader.channels[t].message_count
             s = best_of(args.repeat, lambda t=t: reader.read_columns(t))
             g = best_of(1, lambda t=t: sum(1 for _ in reader.messages(t)))
-            print(f"  {t:16s} {k:8d} msgs  fast {k / s / 1e6:6.2f} M msg/s   generic {k / g / 1e6:6.3f} M msg/s   {g / s:5.1f} x")
+            print(
+                f"  {t:16s} {k:8d} msgs  fast {k / s / 1e6:6.2f} M msg/s"
+                f"   generic {k / g / 1e6:6.3f} M msg/s   {g / s:5.1f} x"
+            )
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import os
 import random
 import sys
@@ -45,10 +46,14 @@ else:
     from formats import LogReader, LogWriter, recover
     from formats.errors import FormatError
 
-import numpy as np  # noqa: E402
+import numpy as np
+from mcap.writer import CompressionType, IndexType, Writer
+from mcap_ros2._dynamic import serialize_dynamic
 
 T0_NS = 1_700_000_000_000_000_000
-_SCRATCH = Path(tempfile.mkdtemp(prefix="fuzz_mcap_", dir="/dev/shm" if os.path.isdir("/dev/shm") else None))
+_SCRATCH = Path(
+    tempfile.mkdtemp(prefix="fuzz_mcap_", dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
+)
 
 
 def make_seeds() -> list[bytes]:
@@ -72,25 +77,29 @@ def make_seeds() -> list[bytes]:
 
 
 def _mcap_seeds() -> list[bytes]:
-    import io
-
-    from mcap.writer import CompressionType, IndexType, Writer
-    from mcap_ros2._dynamic import serialize_dynamic
-
     text = "float64 x\nstring s\nint32[] v\nuint8[3] b\n"
     enc = serialize_dynamic("p/msg/T", text)["p/msg/T"]
     out = []
     for chunked in (True, False):
         buf = io.BytesIO()
-        w = Writer(buf, chunk_size=300, compression=CompressionType.NONE, enable_crcs=False,
-                   use_chunking=chunked, index_types=IndexType.ALL if chunked else IndexType.NONE)
+        w = Writer(
+            buf,
+            chunk_size=300,
+            compression=CompressionType.NONE,
+            enable_crcs=False,
+            use_chunking=chunked,
+            index_types=IndexType.ALL if chunked else IndexType.NONE,
+        )
         w.start(profile="ros2")
         sid = w.register_schema("p/msg/T", "ros2msg", text.encode())
         chans = [w.register_channel(f"/t{k}", "cdr", sid) for k in range(2)]
         for i in range(8):
-            w.add_message(chans[i % 2], T0_NS + i,
-                          enc({"x": i * 0.5, "s": "ab" * (i % 3), "v": list(range(i % 4)), "b": [1, 2, 3]}),
-                          T0_NS + i)
+            w.add_message(
+                chans[i % 2],
+                T0_NS + i,
+                enc({"x": i * 0.5, "s": "ab" * (i % 3), "v": list(range(i % 4)), "b": [1, 2, 3]}),
+                T0_NS + i,
+            )
         w.finish()
         out.append(buf.getvalue())
     return out
@@ -128,10 +137,8 @@ def one_input(data: bytes) -> None:
     path = _SCRATCH / f"input_{os.getpid()}.mcap"
     path.write_bytes(data)
     for allow in (False, True):
-        try:
+        with contextlib.suppress(FormatError):
             exercise(path, allow)
-        except FormatError:
-            pass
 
 
 def mutate(seed: bytes, rnd: random.Random) -> bytes:
@@ -147,8 +154,9 @@ def mutate(seed: bytes, rnd: random.Random) -> bytes:
         elif op == 2:
             data[pos:pos] = rnd.randbytes(rnd.randint(1, 16))
         elif op == 3 and data:
-            data[pos : pos + 8] = rnd.choice([b"\xff" * 8, b"\x00" * 8, rnd.randbytes(8),
-                                              (2**31).to_bytes(8, "little")])
+            data[pos : pos + 8] = rnd.choice(
+                [b"\xff" * 8, b"\x00" * 8, rnd.randbytes(8), (2**31).to_bytes(8, "little")]
+            )
         elif op == 4:
             a = rnd.randrange(max(len(data), 1))
             data[pos:pos] = data[a : a + rnd.randint(1, 64)]
@@ -167,7 +175,7 @@ def run_random(seconds: float, seeds: list[bytes], seed: int) -> int:
         runs += 1
         try:
             one_input(data)
-        except Exception:  # noqa: BLE001 - a crash is whatever is not a FormatError
+        except Exception:  # a crash is whatever is not a FormatError
             crashes += 1
             out = Path(f"fuzz_crash_{crashes}.mcap")
             out.write_bytes(data)
@@ -178,7 +186,9 @@ def run_random(seconds: float, seeds: list[bytes], seed: int) -> int:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--seconds", type=float, default=180.0)
     parser.add_argument("--engine", choices=["auto", "atheris", "random"], default="auto")
     parser.add_argument("--seed", type=int, default=1)
@@ -198,9 +208,16 @@ def main() -> int:
     artifacts = Path("fuzz_artifacts")
     artifacts.mkdir(exist_ok=True)
     argv: list[Any] = [
-        sys.argv[0], *rest, f"-max_total_time={int(args.seconds)}", "-timeout=20",
-        "-rss_limit_mb=6000", f"-artifact_prefix={artifacts}/", f"-seed={args.seed}",
-        "-max_len=20000", "-print_final_stats=1", str(corpus),
+        sys.argv[0],
+        *rest,
+        f"-max_total_time={int(args.seconds)}",
+        "-timeout=20",
+        "-rss_limit_mb=6000",
+        f"-artifact_prefix={artifacts}/",
+        f"-seed={args.seed}",
+        "-max_len=20000",
+        "-print_final_stats=1",
+        str(corpus),
     ]
     atheris.Setup(argv, one_input)
     atheris.Fuzz()
