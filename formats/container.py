@@ -40,6 +40,8 @@ ZSTD_LEVEL = 1
 #: Chunks compressed or being written at once (bounds memory when the disk is slow).
 MAX_PENDING = 4
 _U64_MAX = (1 << 64) - 1
+#: Record prefix and the fixed part of a Message record, packed at once.
+_MESSAGE_START = struct.Struct("<BQHIQQ")
 
 
 @dataclass
@@ -224,17 +226,26 @@ class McapSink:
         self, channel_id: int, log_time_ns: int, publish_time_ns: int, sequence: int, data: bytes
     ) -> None:
         """Add one Message record to the channel's chunk."""
-        chunk = self._chunk(channel_id)
+        chunk = self._open.get(channel_id)
+        if chunk is None:
+            chunk = self._open[channel_id] = _OpenChunk()
+        buf = chunk.buf
         chunk.single_times.append(log_time_ns)
-        chunk.single_offsets.append(len(chunk.buf))
-        chunk.buf += rec.RECORD_PREFIX.pack(Op.MESSAGE, rec.MESSAGE_HEAD.size + len(data))
-        chunk.buf += rec.MESSAGE_HEAD.pack(channel_id, sequence, log_time_ns, publish_time_ns)
-        chunk.buf += data
+        chunk.single_offsets.append(len(buf))
+        buf += _MESSAGE_START.pack(
+            Op.MESSAGE,
+            rec.MESSAGE_HEAD.size + len(data),
+            channel_id,
+            sequence,
+            log_time_ns,
+            publish_time_ns,
+        )
+        buf += data
         chunk.count += 1
         chunk.start_ns = min(chunk.start_ns, log_time_ns)
         chunk.end_ns = max(chunk.end_ns, log_time_ns)
         self._count(channel_id, 1, log_time_ns, log_time_ns)
-        if len(chunk.buf) >= self._chunk_size:
+        if len(buf) >= self._chunk_size:
             self._close_chunk(channel_id)
 
     def add_records(

@@ -12,7 +12,7 @@ import contextlib
 import operator
 import os
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -224,6 +224,15 @@ class LogWriter:
         if self._closed:
             raise WriterUsageError(f"{self._path}: the writer is closed")
 
+    @contextlib.contextmanager
+    def _io(self) -> Iterator[None]:
+        """Turn an I/O error of the writing thread (disk full, ...) into a FormatError."""
+        try:
+            yield
+        except OSError as err:
+            self.abort()
+            raise UnwritableOutputError(f"{self._path}: writing the log failed: {err}") from err
+
     # --- channels and metadata ----------------------------------------------------------
 
     def add_channel(self, topic: str, msgtype: str, *, frame_id: str = "") -> int:
@@ -264,10 +273,12 @@ class LogWriter:
         if schema_id is None:
             schema_id = self._schemas[name] = len(self._schemas) + 1
             data = self._registry.schema_text(name).encode("utf-8")
-            self._sink.add_schema(schema_id, name, "ros2msg", data)
+            with self._io():
+                self._sink.add_schema(schema_id, name, "ros2msg", data)
         channel_id = len(self._channels) + 1
         metadata = {"offered_qos_profiles": OFFERED_QOS_PROFILES, "frame_id": frame_id}
-        self._sink.add_channel(channel_id, schema_id, topic, "cdr", metadata)
+        with self._io():
+            self._sink.add_channel(channel_id, schema_id, topic, "cdr", metadata)
         header = next((f for f in msgdef.fields if f.name == "header"), None)
         has_header = header is not None and header.type.name == "std_msgs/msg/Header"
         self._channels[channel_id] = _Channel(
@@ -298,7 +309,8 @@ class LogWriter:
             raise WriterUsageError(
                 f"{self._path}: metadata {name!r} must map str to str; bad keys: {bad[:5]!r}"
             )
-        self._sink.add_metadata(name, dict(data))
+        with self._io():
+            self._sink.add_metadata(name, dict(data))
 
     # --- messages -----------------------------------------------------------------------
 
@@ -355,7 +367,11 @@ class LogWriter:
             payload = ch.codec.encode(message)
         except MessageEncodeError as err:
             raise MessageEncodeError(f"{self._path}: {ch.topic}: {err}") from err
-        self._sink.add_message(ch.id, t, t, ch.sequence, payload)
+        try:
+            self._sink.add_message(ch.id, t, t, ch.sequence, payload)
+        except OSError as err:  # not `with self._io()`: this is the per-message path
+            self.abort()
+            raise UnwritableOutputError(f"{self._path}: writing the log failed: {err}") from err
         ch.sequence = (ch.sequence + 1) & 0xFFFFFFFF
 
     @staticmethod
@@ -475,5 +491,6 @@ class LogWriter:
                 columns=block,
                 strings=strings,
             )
-            self._sink.add_records(ch.id, recs.view(np.uint8), times64[start:stop], itemsize)
+            with self._io():
+                self._sink.add_records(ch.id, recs.view(np.uint8), times64[start:stop], itemsize)
             ch.sequence = (ch.sequence + stop - start) & 0xFFFFFFFF

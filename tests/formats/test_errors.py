@@ -387,3 +387,29 @@ def test_the_written_file_is_complete_before_it_appears(tmp_path: Path) -> None:
         assert not path.exists()
     assert LogReader(path).damage is None
     make_reader(io.BytesIO(path.read_bytes())).get_summary()
+
+
+def test_disk_full_is_an_unwritable_output_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    from formats.container import McapSink
+
+    real_write = McapSink._write
+    calls = {"n": 0}
+
+    def failing_write(self: McapSink, data: bytes) -> None:
+        calls["n"] += 1
+        if calls["n"] > 6:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_write(self, data)
+
+    monkeypatch.setattr(McapSink, "_write", failing_write)
+    path = tmp_path / "full.mcap"
+    full = r"full\.mcap: writing the log failed: .*No space left"
+    with pytest.raises(UnwritableOutputError, match=full), LogWriter(path, chunk_size=1000) as w:
+        ch = w.add_channel("/c", "shearer_msgs/msg/Cutter")
+        for i in range(100):
+            w.write_columns(ch, T0_NS + np.arange(i * 50, (i + 1) * 50), {})
+    assert not path.exists() and _leftovers(tmp_path) == []
