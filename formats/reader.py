@@ -54,6 +54,12 @@ DEFAULT_BATCH_NS = 60_000_000_000
 #: Chunks decompressed ahead of the one being decoded (on worker threads).
 _PREFETCH = 3
 _unpack_head = MESSAGE_HEAD.unpack_from
+_I64_MIN, _I64_MAX = -(2**63), 2**63 - 1
+
+
+def _clamp64(value: int) -> int:
+    """``value`` limited to the int64 range of the time columns."""
+    return min(max(value, _I64_MIN), _I64_MAX)
 
 
 class ChannelInfo(NamedTuple):
@@ -851,11 +857,11 @@ class LogReader:
         Columns
             One per non-empty batch, in time order.
         """
-        if not isinstance(batch_ns, int) or batch_ns <= 0:
-            raise ValueError(f"batch_ns must be a positive int, got {batch_ns!r}")
+        if not isinstance(batch_ns, int) or not 0 < batch_ns <= _I64_MAX:
+            raise ValueError(f"batch_ns must be a positive int64, got {batch_ns!r}")
         t, codec, all_leaves, wanted = self._prepare(topic, fields, msgtype)
         pending: list[_Part] = []
-        t0: int | None = start_ns
+        t0: int | None = None if start_ns is None else _clamp64(start_ns)
 
         def emit(limit: int | None) -> Iterator[Columns]:
             nonlocal pending
@@ -866,8 +872,8 @@ class LogReader:
             if limit is None:
                 cut = len(times)
             else:
-                boundary = t0 + ((limit - t0) // batch_ns) * batch_ns
-                cut = int(np.searchsorted(times, boundary, side="left"))
+                boundary = t0 + ((_clamp64(limit) - t0) // batch_ns) * batch_ns
+                cut = int(np.searchsorted(times, _clamp64(boundary), side="left"))
             if cut:
                 window = (times[:cut] - t0) // batch_ns
                 bounds = [0, *(np.flatnonzero(np.diff(window)) + 1).tolist(), cut]
@@ -893,7 +899,9 @@ class LogReader:
             t, codec, all_leaves, wanted, start_ns=start_ns, end_ns=end_ns, fast=fast
         ):
             if t0 is None:
-                t0 = chunk.start_ns  # chunks come in start-time order: the earliest
+                # Chunks come in start-time order: the first starts earliest. (Clamped:
+                # a damaged chunk header may hold any uint64.)
+                t0 = _clamp64(chunk.start_ns)
             yield from emit(chunk.start_ns)
             if part is not None and len(part.times):
                 pending.append(part)

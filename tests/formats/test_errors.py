@@ -413,3 +413,21 @@ def test_disk_full_is_an_unwritable_output_error(
         for i in range(100):
             w.write_columns(ch, T0_NS + np.arange(i * 50, (i + 1) * 50), {})
     assert not path.exists() and _leftovers(tmp_path) == []
+
+
+def test_chunk_times_beyond_int64_do_not_crash(tmp_path: Path) -> None:
+    """Fuzz finding: a chunk header's start time (not covered by the CRC) of 2**64 - 1."""
+    path = tmp_path / "t.mcap"
+    with LogWriter(path, chunk_size=300) as w:
+        ch = w.add_channel("/s", "shearer_msgs/msg/Strain")
+        w.write_columns(ch, T0_NS + np.arange(40), {"chassis_microstrain": np.arange(40.0)})
+    data = bytearray(path.read_bytes())
+    for chunk in LogReader(path)._index.chunks:
+        data[chunk.offset + 9 : chunk.offset + 17] = b"\xff" * 8  # message_start_time
+    footer = len(data) - 8 - 29
+    data[footer + 9 : footer + 29] = bytes(20)  # no summary: the reader scans chunk headers
+    path.write_bytes(bytes(data))
+    r = LogReader(path)
+    assert r.read_columns("/s").num_rows == 40
+    batches = list(r.iter_columns("/s", batch_ns=10))
+    assert sum(b.num_rows for b in batches) == 40
