@@ -474,7 +474,7 @@ class LogReader:
                 )
         ids = {cid: topic for cid, topic in ids.items() if cid in codecs}
         chunks = self._chunks(ids, start_ns, end_ns)
-        yield from self._merge(chunks, ids, codecs, start_ns, end_ns)
+        return self._merge(chunks, ids, codecs, start_ns, end_ns)
 
     def _merge(
         self,
@@ -859,7 +859,20 @@ class LogReader:
         """
         if not isinstance(batch_ns, int) or not 0 < batch_ns <= _I64_MAX:
             raise ValueError(f"batch_ns must be a positive int64, got {batch_ns!r}")
-        t, codec, all_leaves, wanted = self._prepare(topic, fields, msgtype)
+        prepared = self._prepare(topic, fields, msgtype)
+        return self._batches(topic, prepared, start_ns, end_ns, batch_ns, fast=fast)
+
+    def _batches(
+        self,
+        topic: str,
+        prepared: tuple[_Topic, Codec, tuple[Leaf, ...], list[Leaf]],
+        start_ns: int | None,
+        end_ns: int | None,
+        batch_ns: int,
+        *,
+        fast: bool,
+    ) -> Iterator[Columns]:
+        t, codec, all_leaves, wanted = prepared
         pending: list[_Part] = []
         t0: int | None = None if start_ns is None else _clamp64(start_ns)
 

@@ -66,7 +66,7 @@ def test_missing_field_names_field_topic_and_type(make_log: Any) -> None:
     ):
         r.read_columns("/imu", fields=["angular_velocity.w"])
     with pytest.raises(FieldMissingError, match="torque_middle_nm"):
-        list(r.iter_columns("/cutter", fields=["torque_middle_nm"]))
+        r.iter_columns("/cutter", fields=["torque_middle_nm"])  # raised before iterating
 
 
 def test_missing_channel_lists_channels(make_log: Any) -> None:
@@ -76,7 +76,7 @@ def test_missing_channel_lists_channels(make_log: Any) -> None:
     ):
         r.read_columns("/imu/left")
     with pytest.raises(ChannelNotFoundError, match="/nope"):
-        list(r.messages(topics=["/imu", "/nope"]))
+        r.messages(topics=["/imu", "/nope"])  # raised before iterating
 
 
 def test_schema_mismatch_when_another_type_is_expected(make_log: Any) -> None:
