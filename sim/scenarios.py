@@ -263,7 +263,8 @@ def _shift(params: ShearerParams, duration: float, seed: int) -> Scenario:
         while remaining > 0.0 and t < duration:
             leg_time = remaining / h.cut_speed
             gap = rng.exponential(3600.0 / sh.stop_rate) if sh.stop_rate > 0 else math.inf
-            to_break = (sh.break_start - t) if not on_break and sh.break_start > t else math.inf
+            # The break falls due at break_start, or at the first steady cut after it.
+            to_break = max(sh.break_start - t, 0.0) if not on_break else math.inf
             step = min(leg_time, gap, to_break)
             t += step
             remaining -= step * h.cut_speed
