@@ -13,7 +13,24 @@ since the Unix epoch (UTC); ``header.stamp`` carries the same sample time.
 >>> cols["angular_velocity.z"], cols["orientation_covariance"].shape  # doctest: +SKIP
 
 Registered message types: :func:`message_types`; their column names:
-:func:`column_names`. Errors: :mod:`formats.errors`.
+:func:`column_names`. Errors: :mod:`formats.errors` (its docstring maps them to the
+CLI's exit codes 3 and 4).
+
+Notes
+-----
+* Columns are the message's leaves, dotted: an Imu is ``header.stamp.sec`` (int32),
+  ``header.stamp.nanosec`` (uint32), ``header.frame_id`` (object, str),
+  ``orientation.{x,y,z,w}``, ``orientation_covariance`` (n, 9),
+  ``angular_velocity.{x,y,z}``, ``angular_velocity_covariance`` (n, 9),
+  ``linear_acceleration.{x,y,z}``, ``linear_acceleration_covariance`` (n, 9).
+* Fields that a writer leaves out take their ``.msg`` default, else zero: so
+  ``orientation.w`` of an Imu is 1 (identity quaternion), everything else 0.
+* ``header.stamp`` is the log time unless given; ``header.frame_id`` the channel's.
+  Log times must lie in [0, 2**31 s) for stamped types (``stamp.sec`` is int32).
+* Time filters are half-open, ``start_ns <= t < end_ns``; rows and messages come in
+  log-time order, equal times in file order.
+* ``LogWriter`` writes atomically (temporary file, renamed on a clean close; deleted
+  if the ``with`` block raises). Each channel fills its own chunks.
 """
 
 from __future__ import annotations
