@@ -38,6 +38,7 @@ from model import plant as _plant
 
 N_P = 7
 N_ROW_KINDS = 18
+MAX_ROWS = 24
 
 _jit = njit(cache=True, nogil=True)
 
@@ -73,12 +74,49 @@ def compact_rows(theta: np.ndarray, omega: np.ndarray, tau: float, force_of: np.
                  hf: np.ndarray, jf: np.ndarray) -> None:
     """Fill ``hf`` (basis at ``t + tau``) and ``jf`` (its integral from ``t`` to ``t + tau``).
 
-    ``theta``, ``omega``: drum angles and speeds at the step time (left, right).
+    ``theta``, ``omega``: drum angles and speeds at the step time (left, right). The
+    harmonics of each drum come from two trigonometric calls by the angle-addition
+    recurrence (the basis of every state is one of them).
     """
+    kmax = 0
+    for s in range(order_of.shape[0]):
+        if order_of[s] > kmax:
+            kmax = order_of[s]
+    c0 = np.empty((2, kmax + 1))
+    s0 = np.empty((2, kmax + 1))
+    c1 = np.empty((2, kmax + 1))
+    s1 = np.empty((2, kmax + 1))
+    for d in range(2):
+        a0 = theta[d]
+        a1 = theta[d] + omega[d] * tau
+        ca0, sa0, ca1, sa1 = np.cos(a0), np.sin(a0), np.cos(a1), np.sin(a1)
+        c0[d, 0], s0[d, 0], c1[d, 0], s1[d, 0] = 1.0, 0.0, 1.0, 0.0
+        for k in range(1, kmax + 1):
+            c0[d, k] = c0[d, k - 1] * ca0 - s0[d, k - 1] * sa0
+            s0[d, k] = s0[d, k - 1] * ca0 + c0[d, k - 1] * sa0
+            c1[d, k] = c1[d, k - 1] * ca1 - s1[d, k - 1] * sa1
+            s1[d, k] = s1[d, k - 1] * ca1 + c1[d, k - 1] * sa1
     for s in range(force_of.shape[0]):
         d = drum_of[force_of[s]]
-        hf[s] = basis(theta[d] + omega[d] * tau, order_of[s], kind_of[s])
-        jf[s] = basis_integral(theta[d], omega[d], tau, order_of[s], kind_of[s])
+        k = order_of[s]
+        kind = kind_of[s]
+        if kind == 0:
+            hf[s] = 1.0
+            jf[s] = tau
+            continue
+        w = k * omega[d]
+        if kind == 1:
+            hf[s] = c1[d, k]
+            if abs(w * tau) < 1e-6:
+                jf[s] = 0.5 * tau * (c0[d, k] + c1[d, k])
+            else:
+                jf[s] = (s1[d, k] - s0[d, k]) / w
+        else:
+            hf[s] = s1[d, k]
+            if abs(w * tau) < 1e-6:
+                jf[s] = 0.5 * tau * (s0[d, k] + s1[d, k])
+            else:
+                jf[s] = -(c1[d, k] - c0[d, k]) / w
 
 
 @_jit
@@ -87,6 +125,56 @@ def forces_from_state(x_f: np.ndarray, hf: np.ndarray, force_of: np.ndarray) -> 
     for s in range(x_f.shape[0]):
         y[force_of[s]] += hf[s] * x_f[s]
     return y
+
+
+@_jit
+def small_mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` for the small (7 x k) model matrices without a BLAS call."""
+    n, k = A.shape
+    m = B.shape[1]
+    out = np.zeros((n, m))
+    for i in range(n):
+        for t in range(k):
+            a = A[i, t]
+            if a != 0.0:
+                for j in range(m):
+                    out[i, j] += a * B[t, j]
+    return out
+
+
+@_jit
+def vecmat(v: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``v @ M`` for a short vector and a small matrix, without a BLAS call."""
+    out = np.zeros(M.shape[1])
+    for t in range(M.shape[0]):
+        a = v[t]
+        if a != 0.0:
+            for j in range(M.shape[1]):
+                out[j] += a * M[t, j]
+    return out
+
+
+@_jit
+def dot(a: np.ndarray, b: np.ndarray) -> float:
+    acc = 0.0
+    for i in range(a.shape[0]):
+        acc += a[i] * b[i]
+    return acc
+
+
+@_jit
+def model_jacobians(x_p: np.ndarray, theta_p: np.ndarray, pv: np.ndarray, s_f: float,
+                    u: np.ndarray):  # type: ignore[no-untyped-def]
+    """``(A, B, G, f0)`` of the paper's model with one 7x7 inversion: the Jacobians of
+    :math:`M^{-1} f_p` and the force-free accelerations :math:`M^{-1} f_p(x_p, 0, u)`."""
+    Minv = np.linalg.inv(_plant.mass_matrix(theta_p, pv))
+    dfdx, dfdy, dfdu = _plant.rhs_jacobians(x_p, theta_p, pv, s_f, False)
+    f = _plant.rhs(x_p, np.zeros(8), u, theta_p, pv, s_f, False)
+    f0 = np.zeros(N_P)
+    for i in range(N_P):
+        for j in range(N_P):
+            f0[i] += Minv[i, j] * f[j]
+    return small_mm(Minv, dfdx), small_mm(Minv, dfdy), small_mm(Minv, dfdu), f0
 
 
 @_jit
@@ -105,8 +193,7 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
     :math:`Q_{pp} \approx Q_{c,p} dt + B_f q_f B_f^T dt^3/3`.
     """
     n_f = x_f.shape[0]
-    A, B, _ = _plant.state_jacobians(x_p, theta_p, pv, s_f, False)
-    f0 = _plant.accelerations(x_p, np.zeros(8), u_mid, theta_p, pv, s_f, False)
+    A, B, _, f0 = model_jacobians(x_p, theta_p, pv, s_f, u_mid)
     hf = np.empty(n_f)
     jf = np.empty(n_f)
     compact_rows(theta, omega, dt, force_of, order_of, kind_of, drum_of, hf, jf)
@@ -121,36 +208,58 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
             Bf[i, s] = b * hm[s]
             Jf[i, s] = b * jf[s]
     Adt = A * dt
-    Phi_pp = np.eye(N_P) + Adt + 0.5 * (Adt @ Adt)
-    Phi_pf = Jf + 0.5 * (Adt @ Jf)
-    x_next = x_p + dt * f0 + Jf @ x_f + 0.5 * dt * (Adt @ f0)
+    Phi_pp = np.eye(N_P) + Adt + 0.5 * small_mm(Adt, Adt)
+    Phi_pf = Jf + 0.5 * small_mm(Adt, Jf)
+    x_next = x_p + dt * f0 + 0.5 * dt * (small_mm(Adt, f0.reshape(N_P, 1))[:, 0])
+    for i in range(N_P):
+        acc = 0.0
+        for s in range(n_f):
+            acc += Jf[i, s] * x_f[s]
+        x_next[i] += acc
     Q_pf = Bf * (q_f * (0.5 * dt * dt))
-    Q_pp = Qc_p * dt + (Bf * q_f) @ Bf.T * (dt ** 3 / 3.0)
+    Q_pp = Qc_p * dt + small_mm(Bf * q_f, Bf.T.copy()) * (dt ** 3 / 3.0)
     return x_next, Phi_pp, Phi_pf, Q_pp, Q_pf
 
 
 @_jit
-def predict(xs: np.ndarray, Ppp: np.ndarray, Ppf: np.ndarray, Pff: np.ndarray,
-            d: np.ndarray, x_next: np.ndarray, Phi_pp: np.ndarray, Phi_pf: np.ndarray,
-            Q_pp: np.ndarray, Q_pf: np.ndarray, q_f: np.ndarray,
-            dt: float):  # type: ignore[no-untyped-def]
+def predict(xs: np.ndarray, P: np.ndarray, d: np.ndarray, x_next: np.ndarray,
+            Phi_pp: np.ndarray, Phi_pf: np.ndarray, Q_pp: np.ndarray, Q_pf: np.ndarray,
+            q_f: np.ndarray, dt: float) -> np.ndarray:
     r"""Structured covariance prediction :math:`P \leftarrow \Phi P \Phi^T + Q` in scaled
-    coordinates, in place. Returns the scaled transition blocks (for the smoother)."""
-    n_f = Pff.shape[0]
+    coordinates, in place on the full ``P`` (n, n).
+
+    With :math:`\Phi = [[\Phi_{pp}, \Phi_{pf}], [0, I]]` only the 7 plant rows and
+    columns change: rows :math:`\leftarrow \Phi_{top} P`, then columns
+    :math:`\leftarrow P \Phi_{top}^T` (two :math:`7 n^2` products instead of
+    :math:`2 n^3`). Returns the scaled top rows :math:`\Phi_{top}` (7, n) for the
+    smoother.
+    """
+    n = P.shape[0]
+    n_f = n - N_P
     dp = d[:N_P]
     df = d[N_P:]
-    # Scaled transition: Phi~ = D^-1 Phi D.
-    Sp = Phi_pp * dp[None, :] / dp[:, None]
-    Sf = Phi_pf * df[None, :] / dp[:, None]
-    T = Sp @ Ppp + Sf @ Ppf.T
-    Ppf_new = Sp @ Ppf + Sf @ Pff
-    Ppp_new = T @ Sp.T + Ppf_new @ Sf.T
-    Ppp[:, :] = 0.5 * (Ppp_new + Ppp_new.T) + Q_pp / (dp[:, None] * dp[None, :])
-    Ppf[:, :] = Ppf_new + Q_pf / (dp[:, None] * df[None, :])
+    top = np.empty((N_P, n))
+    for i in range(N_P):
+        for j in range(N_P):
+            top[i, j] = Phi_pp[i, j] * dp[j] / dp[i]
+        for j in range(n_f):
+            top[i, N_P + j] = Phi_pf[i, j] * df[j] / dp[i]
+    rows = top @ P                      # (7, n)
+    P[:N_P, :] = rows
+    cols = P @ top.T.copy()             # (n, 7)
+    P[:, :N_P] = cols
+    for i in range(N_P):
+        for j in range(N_P):
+            P[i, j] = 0.5 * (cols[i, j] + cols[j, i]) + Q_pp[i, j] / (dp[i] * dp[j])
+    for i in range(N_P):
+        for j in range(n_f):
+            v = P[i, N_P + j] + Q_pf[i, j] / (dp[i] * df[j])
+            P[i, N_P + j] = v
+            P[N_P + j, i] = v
     for s in range(n_f):
-        Pff[s, s] += q_f[s] * dt / (df[s] * df[s])
+        P[N_P + s, N_P + s] += q_f[s] * dt / (df[s] * df[s])
     xs[:N_P] = x_next / dp
-    return Sp, Sf
+    return top
 
 
 @_jit
@@ -160,13 +269,20 @@ def chol_lower(S: np.ndarray) -> np.ndarray:
 
 @_jit
 def solve_lower(L: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``L^-1 B`` for lower-triangular ``L`` (m, m) and ``B`` (m, k)."""
+    """``L^-1 B`` for lower-triangular ``L`` (m, m) and ``B`` (m, k), by forward
+    substitution (explicit loops: no temporaries)."""
     m = L.shape[0]
+    k = B.shape[1]
     X = B.copy()
     for i in range(m):
         for j in range(i):
-            X[i, :] -= L[i, j] * X[j, :]
-        X[i, :] /= L[i, i]
+            lij = L[i, j]
+            if lij != 0.0:
+                for c in range(k):
+                    X[i, c] -= lij * X[j, c]
+        inv = 1.0 / L[i, i]
+        for c in range(k):
+            X[i, c] *= inv
     return X
 
 
@@ -177,9 +293,11 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f:
                      order_of: np.ndarray, kind_of: np.ndarray, drum_of: np.ndarray,
                      kinds: np.ndarray, n_kinds: int, taus: np.ndarray, n_s: int,
                      strain_gain: np.ndarray, A: np.ndarray, B: np.ndarray, G: np.ndarray,
+                     f0_k: np.ndarray,
                      Hx: np.ndarray, D_y: np.ndarray, D_u: np.ndarray, C: np.ndarray,
                      q: np.ndarray, dq: np.ndarray,
-                     Hrow: np.ndarray, hpred: np.ndarray, Jrow: np.ndarray) -> None:
+                     Hrow: np.ndarray, hpred: np.ndarray, Jrow: np.ndarray,
+                     Frow: np.ndarray) -> None:
     r"""Averaged measurement rows of one channel group in a step (physical units).
 
     ``kinds[:n_kinds]`` are row kinds (indices into MEASUREMENT_NAMES), ``taus[:n_s]``
@@ -188,7 +306,10 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f:
     Fills ``Hrow[:n_kinds, :]`` with :math:`\partial h/\partial x` and ``hpred[:n_kinds]``
     with :math:`h(x)`, both averaged over the samples, and ``Jrow[:n_kinds, :]`` with
     :math:`\partial h/\partial u`: the known inputs are measured with noise, which the
-    update adds to the innovation covariance. Strain rows are in raw strain units: the
+    update adds to the innovation covariance; ``Frow[:n_kinds, :]`` with
+    :math:`\partial h/\partial y_f`, through which the forces' broadband part (chip
+    breakage, pick impacts: what no shaping filter holds) reaches the feedthrough
+    channels (strains, accelerometers) as extra measurement noise. Strain rows are in raw strain units: the
     force-equivalent of Eq. (24) divided by the gain ``K_eps``.
     """
     n_f = x_f.shape[0]
@@ -206,77 +327,92 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f:
     jbar /= n_s
     tbar /= n_s
     u = u_k + tbar * u_rate          # known inputs at the samples' mean time
-    f0 = _plant.accelerations(x_p, np.zeros(8), u, theta_p, pv, s_f, False)
+    # force-free accelerations at u (linear in u): f0(u_k) + tbar G u_rate
+    f0 = f0_k.copy()
+    for i in range(N_P):
+        for c in range(6):
+            f0[i] += tbar * G[i, c] * u_rate[c]
     y_bar = forces_from_state(x_f, hbar, force_of)
+    By = vecmat(y_bar, B.T.copy())          # B @ y_bar
     for r in range(n_kinds):
         kind = kinds[r]
         Hrow[r, :] = 0.0
         Jrow[r, :] = 0.0
+        Frow[r, :] = 0.0
         if kind < 7:
             hx = Hx[kind]
             # velocity at the samples: x_p + tau f0 + B J(tau) x_f (averaged)
-            row_p = hx + tbar * (hx @ A)
-            hB = hx @ B
-            pred = hx @ (x_p + tbar * f0)
+            hA = vecmat(hx, A)
+            hB = vecmat(hx, B)
+            pred = dot(hx, x_p) + tbar * dot(hx, f0)
             for s in range(n_f):
                 v = hB[force_of[s]] * jbar[s]
                 Hrow[r, N_P + s] = v
                 pred += v * x_f[s]
-            Hrow[r, :N_P] = row_p
+            for c in range(N_P):
+                Hrow[r, c] = hx[c] + tbar * hA[c]
             hpred[r] = pred
-            Jrow[r, :] = tbar * (hx @ G)
+            Jrow[r, :] = tbar * vecmat(hx, G)
+            Frow[r, :] = tbar * hB
         elif kind < 10:
             k = kind - 7
             g = strain_gain[k]
             for s in range(n_f):
                 Hrow[r, N_P + s] = D_y[k, force_of[s]] * hbar[s] / g
-            hpred[r] = (D_y[k] @ y_bar + D_u[k] @ u) / g
-            Jrow[r, :] = D_u[k] / g
+            hpred[r] = (dot(D_y[k], y_bar) + dot(D_u[k], u)) / g
+            for c in range(6):
+                Jrow[r, c] = D_u[k, c] / g
+            for c in range(8):
+                Frow[r, c] = D_y[k, c] / g
         else:
             k = kind - 10
-            cB = C[k] @ B
-            Hrow[r, :N_P] = C[k] @ A + dq[k]
+            ck = C[k]
+            cB = vecmat(ck, B)
+            cA = vecmat(ck, A)
+            for c in range(N_P):
+                Hrow[r, c] = cA[c] + dq[k, c]
             for s in range(n_f):
                 Hrow[r, N_P + s] = cB[force_of[s]] * hbar[s]
-            hpred[r] = C[k] @ (f0 + B @ y_bar) + q[k]
-            Jrow[r, :] = C[k] @ G
+            hpred[r] = dot(ck, f0) + dot(ck, By) + q[k]
+            Jrow[r, :] = vecmat(ck, G)
+            Frow[r, :] = cB
 
 
 @_jit
 def run_filter(
     k0: int, k1: int, first: bool,
-    xs: np.ndarray, Ppp: np.ndarray, Ppf: np.ndarray, Pff: np.ndarray, d: np.ndarray,
+    xs: np.ndarray, P: np.ndarray, d: np.ndarray,
     dt: float, theta_p: np.ndarray, s_f: np.ndarray, u_mid: np.ndarray, u_k: np.ndarray,
     drum_theta: np.ndarray, drum_omega: np.ndarray, pv: np.ndarray,
     force_of: np.ndarray, order_of: np.ndarray, kind_of: np.ndarray, drum_of: np.ndarray,
     q_f: np.ndarray, Qc_p: np.ndarray,
     step_ptr: np.ndarray, obs_group: np.ndarray, obs_tau: np.ndarray, obs_z: np.ndarray,
     group_kinds: np.ndarray, group_nk: np.ndarray, kind_sd: np.ndarray,
-    strain_gain: np.ndarray, gate: np.ndarray, u_var: np.ndarray,
-    u_rate: np.ndarray,
+    strain_gain: np.ndarray, gate: np.ndarray, u_var: np.ndarray, f_var: np.ndarray,
+    max_gated: int, gate_run: np.ndarray, u_rate: np.ndarray,
     out_y: np.ndarray, out_sig: np.ndarray, out_nis: np.ndarray, out_m: np.ndarray,
     out_gated: np.ndarray, gated_count: np.ndarray,
-    store: bool, st_x: np.ndarray, st_Ppp: np.ndarray, st_Ppf: np.ndarray,
-    st_Pff: np.ndarray, st_Sp: np.ndarray, st_Sf: np.ndarray, st_W: np.ndarray,
+    store: bool, st_x: np.ndarray, st_P: np.ndarray, st_top: np.ndarray, st_W: np.ndarray,
     st_Hw: np.ndarray, st_e: np.ndarray, st_m: np.ndarray, st_hf: np.ndarray,
 ) -> None:
     """Run the filter over steps ``[k0, k1)`` in place on ``(xs, P)``.
 
     On entry ``(xs, P)`` is the posterior at step ``k0 - 1`` (or, with ``first``, the
     prior at step ``k0``). Outputs (forces, 1-sigma, NIS, rows used, gated groups) are
-    written at absolute step indices; with ``store`` the priors and update factors are
-    kept at indices ``k - k0`` for the smoother.
+    written at the step indices; with ``store`` the priors and update factors are kept
+    for the smoother.
     """
-    n_f = Pff.shape[0]
-    n = N_P + n_f
-    m_max = st_W.shape[2] if store else 24
+    n = P.shape[0]
+    n_f = n - N_P
+    m_max = MAX_ROWS
     H = np.zeros((m_max, n))
-    hp = np.zeros(m_max)
     z = np.zeros(m_max)
+    JU = np.zeros((m_max, 6))
+    JF = np.zeros((m_max, 8))
     Hg = np.zeros((3, n))
     hg = np.zeros(3)
     Jg = np.zeros((3, 6))
-    JU = np.zeros((m_max, 6))
+    Fg = np.zeros((3, 8))
     taus = np.zeros(64)
     zsum = np.zeros(3)
     hf = np.empty(n_f)
@@ -284,32 +420,35 @@ def run_filter(
     grp_start = np.zeros(16, dtype=np.int64)
     grp_len = np.zeros(16, dtype=np.int64)
     grp_id = np.zeros(16, dtype=np.int64)
+    force_start = np.zeros(9, dtype=np.int64)   # the states of force j: [start_j, start_j+1)
+    for s in range(n_f):
+        force_start[force_of[s] + 1] = s + 1
+    sq_u = np.sqrt(u_var)
+    sq_f = np.sqrt(f_var)
+    top = np.zeros((N_P, n))
     for k in range(k0, k1):
-        Sp = np.eye(N_P)
-        Sf = np.zeros((N_P, n_f))
+        top[:, :] = 0.0
+        for i in range(N_P):
+            top[i, i] = 1.0
         if not (first and k == k0):
             x_p = xs[:N_P] * d[:N_P]
             x_f = xs[N_P:] * d[N_P:]
             x_next, Phi_pp, Phi_pf, Q_pp, Q_pf = transition(
                 x_p, x_f, theta_p[k - 1], s_f[k - 1], u_mid[k - 1], drum_theta[k - 1],
                 drum_omega[k - 1], dt, pv, force_of, order_of, kind_of, drum_of, q_f, Qc_p)
-            Sp, Sf = predict(xs, Ppp, Ppf, Pff, d, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf,
-                             q_f, dt)
+            top = predict(xs, P, d, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, q_f, dt)
         if store:
             j = k - k0
             st_x[j] = xs
-            st_Ppp[j] = Ppp
-            st_Ppf[j] = Ppf
-            st_Pff[j] = Pff
-            st_Sp[j] = Sp
-            st_Sf[j] = Sf
+            st_P[j] = P
+            st_top[j] = top
         # --- gather the averaged, whitened rows of every channel group of this step
         x_p = xs[:N_P] * d[:N_P]
         x_f = xs[N_P:] * d[N_P:]
         m = 0
         n_groups = 0
         if step_ptr[k + 1] > step_ptr[k]:
-            A, B, G = _plant.state_jacobians(x_p, theta_p[k], pv, s_f[k], False)
+            A, B, G, f0_k = model_jacobians(x_p, theta_p[k], pv, s_f[k], u_k[k])
             Hx = _meas.h_x_jacobian(theta_p[k])
             D_y, D_u = _meas.h_eps_jacobians(theta_p[k], pv, s_f[k])
             C, q, dq = _meas.accel_map(x_p, theta_p[k], pv)
@@ -331,8 +470,8 @@ def run_filter(
                 continue
             measurement_rows(x_p, x_f, theta_p[k], s_f[k], u_k[k], u_rate[k], drum_theta[k],
                              drum_omega[k], pv, force_of, order_of, kind_of, drum_of,
-                             group_kinds[g], nk, taus, n_s, strain_gain, A, B, G, Hx,
-                             D_y, D_u, C, q, dq, Hg, hg, Jg)
+                             group_kinds[g], nk, taus, n_s, strain_gain, A, B, G, f0_k,
+                             Hx, D_y, D_u, C, q, dq, Hg, hg, Jg, Fg)
             grp_start[n_groups] = m
             grp_len[n_groups] = nk
             grp_id[n_groups] = g
@@ -340,22 +479,24 @@ def run_filter(
             for r in range(nk):
                 kind = group_kinds[g, r]
                 sd = kind_sd[kind] / np.sqrt(n_s)
-                H[m, :] = Hg[r, :] * d / sd
+                for c in range(n):
+                    H[m, c] = Hg[r, c] * d[c] / sd
                 z[m] = (zsum[r] / n_s - hg[r]) / sd
-                JU[m, :] = Jg[r, :] * np.sqrt(u_var) / sd
+                for c in range(6):
+                    JU[m, c] = Jg[r, c] * sq_u[c] / sd
+                for c in range(8):
+                    JF[m, c] = Fg[r, c] * sq_f[c] / sd
                 m += 1
         out_gated[k] = 0
-        if m == 0:
-            if store:
-                st_m[k - k0] = 0
-        else:
-            # innovation covariance of all rows (whitened): S = H P H^T + I
-            Hp = H[:m, :N_P].copy()
-            Hf = H[:m, N_P:].copy()
-            PHt_p = Ppp @ Hp.T + Ppf @ Hf.T
-            PHt_f = Ppf.T @ Hp.T + Pff @ Hf.T
-            Ju = JU[:m, :].copy()
-            S = Hp @ PHt_p + Hf @ PHt_f + np.eye(m) + Ju @ Ju.T
+        m_used = 0
+        if m > 0:
+            Hm = H[:m].copy()
+            PHt = P @ Hm.T.copy()                              # (n, m)
+            Ju = JU[:m].copy()
+            Jf_ = JF[:m].copy()
+            S = Hm @ PHt + Ju @ Ju.T.copy() + Jf_ @ Jf_.T.copy()
+            for r in range(m):
+                S[r, r] += 1.0
             # --- outlier gating per channel group on the normalised innovation
             keep = np.ones(m, dtype=np.bool_)
             n_keep = m
@@ -364,44 +505,49 @@ def run_filter(
                 b = a + grp_len[gi]
                 Sg = S[a:b, a:b].copy()
                 vg = z[a:b].copy()
-                nis_g = vg @ np.linalg.solve(Sg, vg)
-                if nis_g > gate[b - a]:
+                Lg = np.linalg.cholesky(Sg)
+                eg = solve_lower(Lg, vg.reshape(b - a, 1))
+                nis_g = 0.0
+                for r in range(b - a):
+                    nis_g += eg[r, 0] * eg[r, 0]
+                gid = grp_id[gi]
+                if nis_g > gate[b - a] and gate_run[gid] < max_gated:
+                    # an outlier: skip this channel's update (a run of rejections longer
+                    # than max_gated means the model, not the sample, is off: accept)
                     keep[a:b] = False
                     n_keep -= b - a
-                    gated_count[grp_id[gi]] += 1
-                    out_gated[k] |= 1 << grp_id[gi]
-            if n_keep < m:
-                idx = np.nonzero(keep)[0]
-                S = S[idx][:, idx].copy()
-                PHt_p = PHt_p[:, idx].copy()
-                PHt_f = PHt_f[:, idx].copy()
-                zz = z[idx].copy()
-                Hk = H[idx, :].copy()
-            else:
-                zz = z[:m].copy()
-                Hk = H[:m, :].copy()
-            m = n_keep
-            if m > 0:
-                L = chol_lower(S)
-                e = solve_lower(L, zz.reshape(m, 1))[:, 0]
-                Wp = solve_lower(L, PHt_p.T.copy()).T.copy()   # (7, m)
-                Wf = solve_lower(L, PHt_f.T.copy()).T.copy()   # (n_f, m)
-                xs[:N_P] += Wp @ e
-                xs[N_P:] += Wf @ e
-                Ppp -= Wp @ Wp.T
-                Ppf -= Wp @ Wf.T
-                Pff -= Wf @ Wf.T
+                    gated_count[gid] += 1
+                    gate_run[gid] += 1
+                    out_gated[k] |= 1 << gid
+                else:
+                    gate_run[gid] = 0
+            if n_keep > 0:
+                if n_keep < m:
+                    idx = np.nonzero(keep)[0]
+                    S = S[idx][:, idx].copy()
+                    PHt = PHt[:, idx].copy()
+                    zz = z[idx].copy()
+                    Hk = Hm[idx, :].copy()
+                else:
+                    zz = z[:m].copy()
+                    Hk = Hm.copy()
+                m_used = n_keep
+                L = np.linalg.cholesky(S)
+                Linv = solve_lower(L, np.eye(m_used))          # (m, m), cheap: m is small
+                e = Linv @ zz
+                WT = Linv @ PHt.T.copy()                        # (m, n) = L^-1 H P
+                W = WT.T.copy()                                 # (n, m)
+                xs += W @ e
+                P -= W @ WT
                 out_nis[k] = e @ e
                 if store:
                     j = k - k0
-                    st_m[j] = m
-                    st_e[j, :m] = e
-                    st_W[j, :N_P, :m] = Wp
-                    st_W[j, N_P:, :m] = Wf
-                    st_Hw[j, :m, :] = solve_lower(L, Hk)
-            elif store:
-                st_m[k - k0] = 0
-        out_m[k] = m
+                    st_e[j, :m_used] = e
+                    st_W[j, :, :m_used] = W
+                    st_Hw[j, :m_used, :] = Linv @ Hk
+        if store:
+            st_m[k - k0] = m_used
+        out_m[k] = m_used
         # --- outputs: forces and 1-sigma at the step time
         compact_rows(drum_theta[k], drum_omega[k], 0.0, force_of, order_of, kind_of,
                      drum_of, hf, jf)
@@ -412,12 +558,12 @@ def run_filter(
         out_y[k] = y
         for jf_ in range(8):
             acc = 0.0
-            for s in range(n_f):
-                if force_of[s] != jf_:
-                    continue
-                for t in range(n_f):
-                    if force_of[t] == jf_:
-                        acc += hf[s] * hf[t] * Pff[s, t] * d[N_P + s] * d[N_P + t]
+            a = force_start[jf_]
+            b = force_start[jf_ + 1]
+            for s in range(a, b):
+                hs = hf[s] * d[N_P + s]
+                for t in range(a, b):
+                    acc += hs * hf[t] * d[N_P + t] * P[N_P + s, N_P + t]
             out_sig[k, jf_] = np.sqrt(max(acc, 0.0))
 
 
@@ -425,9 +571,8 @@ def run_filter(
 def run_backward(
     n_steps: int, k0: int, lam: np.ndarray, Lam: np.ndarray, d: np.ndarray,
     force_of: np.ndarray,
-    st_x: np.ndarray, st_Ppp: np.ndarray, st_Ppf: np.ndarray, st_Pff: np.ndarray,
-    st_Sp: np.ndarray, st_Sf: np.ndarray, st_W: np.ndarray, st_Hw: np.ndarray,
-    st_e: np.ndarray, st_m: np.ndarray, st_hf: np.ndarray,
+    st_x: np.ndarray, st_P: np.ndarray, st_top: np.ndarray, st_W: np.ndarray,
+    st_Hw: np.ndarray, st_e: np.ndarray, st_m: np.ndarray, st_hf: np.ndarray,
     out_y: np.ndarray, out_sig: np.ndarray,
 ) -> None:
     r"""Modified Bryson-Frazier smoother over one stored segment, backwards, in place.
@@ -449,7 +594,9 @@ def run_backward(
     """
     n = lam.shape[0]
     n_f = n - N_P
-    P = np.empty((n, n))
+    force_start = np.zeros(9, dtype=np.int64)
+    for s in range(n_f):
+        force_start[force_of[s] + 1] = s + 1
     for j in range(n_steps - 1, -1, -1):
         m = st_m[j]
         if m > 0:
@@ -465,10 +612,7 @@ def run_backward(
             lam_t = lam.copy()
             Lam_t = Lam.copy()
         Lam_t = 0.5 * (Lam_t + Lam_t.T)
-        P[:N_P, :N_P] = st_Ppp[j]
-        P[:N_P, N_P:] = st_Ppf[j]
-        P[N_P:, :N_P] = st_Ppf[j].T
-        P[N_P:, N_P:] = st_Pff[j]
+        P = st_P[j]
         xs_s = st_x[j] + P @ lam_t
         hf = st_hf[j]
         y = np.zeros(8)
@@ -477,25 +621,24 @@ def run_backward(
         out_y[k0 + j] = y
         # sigma^2 = h P h - (P h)^T Lam_t (P h), h the force's output row (scaled)
         for jf_ in range(8):
-            h = np.zeros(n)
-            for s in range(n_f):
-                if force_of[s] == jf_:
-                    h[N_P + s] = hf[s] * d[N_P + s]
-            Ph = P @ h
-            var = h @ Ph - Ph @ (Lam_t @ Ph)
+            a = force_start[jf_]
+            b = force_start[jf_ + 1]
+            hb = np.empty(b - a)
+            for s in range(a, b):
+                hb[s - a] = hf[s] * d[N_P + s]
+            Ph = np.ascontiguousarray(P[:, N_P + a:N_P + b]) @ hb
+            var = Ph[N_P + a:N_P + b] @ hb - Ph @ (Lam_t @ Ph)
             out_sig[k0 + j, jf_] = np.sqrt(max(var, 0.0))
-        # to the posterior of the previous step: Phi = [[Sp, Sf], [0, I]]
-        Sp = st_Sp[j]
-        Sf = st_Sf[j]
+        # to the posterior of the previous step: Phi = [[top], [0, I]]
+        top = st_top[j]
         lp = lam_t[:N_P].copy()
-        lf = lam_t[N_P:].copy()
-        lam[:N_P] = Sp.T @ lp
-        lam[N_P:] = Sf.T @ lp + lf
-        L11 = Lam_t[:N_P, :N_P].copy()
-        L12 = Lam_t[:N_P, N_P:].copy()
-        L22 = Lam_t[N_P:, N_P:].copy()
-        A12 = L11 @ Sf + L12                    # (7, n_f)
-        Lam[:N_P, :N_P] = Sp.T @ L11 @ Sp
-        Lam[:N_P, N_P:] = Sp.T @ A12
-        Lam[N_P:, :N_P] = Lam[:N_P, N_P:].T
-        Lam[N_P:, N_P:] = L22 + Sf.T @ A12 + L12.T @ Sf
+        lam[:] = lam_t
+        lam += top.T.copy() @ lp
+        lam[:N_P] -= lp
+        # Phi^T Lam Phi with Phi = I + E, E = rows 0..6 of (top - I):
+        #   = Lam + E^T Lam + Lam E + E^T Lam E, E^T Lam = Et (n, 7) @ Lam[:7, :]
+        Et = top.T.copy()
+        for i in range(N_P):
+            Et[i, i] -= 1.0
+        A1 = Et @ Lam_t[:N_P, :].copy()          # (n, n)
+        Lam[:, :] = Lam_t + A1 + A1.T + Et @ (Lam_t[:N_P, :N_P].copy() @ Et.T.copy())

@@ -101,6 +101,9 @@ class Engine:
                                          if gating else np.inf
                                          for m in range(1, MAX_ROWS + 1)])
         self.gated_count = np.zeros(len(GROUPS), dtype=np.int64)
+        self.gate_run = np.zeros(len(GROUPS), dtype=np.int64)
+        # broadband part of the forces that no shaping filter holds (per sample variance)
+        self.f_var = np.array(noise.force_residual) ** 2
         self._init_state()
 
     # -- state ------------------------------------------------------------------------
@@ -110,10 +113,20 @@ class Engine:
         typical = np.array([4e5, 4e5, 1e5, 1e5, 1e5, 1e5, 1.5e5, 1.5e5])
         sig_f = np.where(self.kind_of == 0, typical[self.force_of],
                          0.3 * typical[self.force_of]) / FORCE_SCALE
-        self.Ppp = np.diag(sig_p ** 2)
-        self.Ppf = np.zeros((N_STATE, self.n_f))
-        self.Pff = np.diag(sig_f ** 2)
+        self.P = np.diag(np.concatenate([sig_p, sig_f]) ** 2)
         self.first = True
+
+    @property
+    def Ppp(self) -> np.ndarray:
+        return self.P[:N_STATE, :N_STATE]
+
+    @property
+    def Ppf(self) -> np.ndarray:
+        return self.P[:N_STATE, N_STATE:]
+
+    @property
+    def Pff(self) -> np.ndarray:
+        return self.P[N_STATE:, N_STATE:]
 
     def _Qc_p(self, theta_p: np.ndarray, s_f: float) -> np.ndarray:
         from model import plant
@@ -121,6 +134,9 @@ class Engine:
         _, _, G = plant.state_jacobians(np.zeros(N_STATE), theta_p, self.pv, s_f, False)
         Q = (G * self.u_density) @ G.T
         Q += np.eye(N_STATE) * self.noise.plant_accel_density ** 2
+        # ... which also drives the velocities: white over its correlation time
+        _, B, _ = plant.state_jacobians(np.zeros(N_STATE), theta_p, self.pv, s_f, False)
+        Q += (B * (self.f_var * self.noise.residual_time)) @ B.T
         return Q
 
     # -- kernels ------------------------------------------------------------------------
@@ -139,20 +155,17 @@ class Engine:
         Qc = self._Qc_p(prob.theta_p[mid], float(prob.s_f[mid]))
         ptr = prob.step_ptr[i0: i1 + 1]
         o0, o1 = int(ptr[0]), int(ptr[-1])
-        oy = out.forces[i0 - (out.k0 - prob.k0):]
         K.run_filter(
-            0, n_st, first, self.xs, self.Ppp, self.Ppf, self.Pff, self.d, self.grid.dt,
+            0, n_st, first, self.xs, self.P, self.d, self.grid.dt,
             prob.theta_p[i0:i1], prob.s_f[i0:i1], prob.u_mid[i0:i1], prob.u_k[i0:i1],
             prob.drum_theta[i0:i1], prob.drum_omega[i0:i1], self.pv,
             self.force_of, self.order_of, self.kind_of, self.drum_of, self.q_f, Qc,
             ptr - o0, prob.obs_group[o0:o1], prob.obs_tau[o0:o1], prob.obs_z[o0:o1],
             self.group_kinds, self.group_nk, self.kind_sd, self.strain_gain, self.gate,
-            self.u_var, prob.u_rate[i0:i1],
-            oy, out.sigma[i0 - (out.k0 - prob.k0):], out.nis[i0 - (out.k0 - prob.k0):],
-            out.rows[i0 - (out.k0 - prob.k0):], out.gated[i0 - (out.k0 - prob.k0):],
+            self.u_var, self.f_var, self.noise.max_gated, self.gate_run, prob.u_rate[i0:i1],
+            out.forces[i0:], out.sigma[i0:], out.nis[i0:], out.rows[i0:], out.gated[i0:],
             self.gated_count, do_store,
-            st["x"], st["Ppp"], st["Ppf"], st["Pff"], st["Sp"], st["Sf"], st["W"],
-            st["Hw"], st["e"], st["m"], st["hf"],
+            st["x"], st["P"], st["top"], st["W"], st["Hw"], st["e"], st["m"], st["hf"],
         )
 
     def _new_output(self, prob: Problem) -> ChunkOutput:
@@ -187,8 +200,8 @@ class Engine:
                 out = self._new_output(prob)
                 for a in range(prob.k0, prob.k1, seg):
                     b = min(a + seg, prob.k1)
-                    path = Path(tmp) / f"ckpt{len(ckpts)}.npz"
-                    np.savez(path, xs=self.xs, Ppp=self.Ppp, Ppf=self.Ppf, Pff=self.Pff)
+                    path = Path(tmp) / f"ckpt{len(ckpts)}.npy"
+                    np.save(path, np.concatenate([self.xs[None, :], self.P]))
                     ckpts.append((a, self.first, path))
                     self._run(prob, a, b, out, None, self.first)
                     self.first = False
@@ -209,14 +222,12 @@ class Engine:
                 for a, first, path in reversed(segs):
                     b = min(a + seg, prob.k1)
                     ck = np.load(path)
-                    self.xs, self.Ppp = ck["xs"].copy(), ck["Ppp"].copy()
-                    self.Ppf, self.Pff = ck["Ppf"].copy(), ck["Pff"].copy()
+                    self.xs, self.P = ck[0].copy(), ck[1:].copy()
                     self._run(prob, a, b, scratch, store, first)
                     i0 = a - prob.k0
                     K.run_backward(b - a, i0, lam, Lam, self.d, self.force_of,
-                                   store["x"], store["Ppp"], store["Ppf"], store["Pff"],
-                                   store["Sp"], store["Sf"], store["W"], store["Hw"],
-                                   store["e"], store["m"], store["hf"],
+                                   store["x"], store["P"], store["top"], store["W"],
+                                   store["Hw"], store["e"], store["m"], store["hf"],
                                    smoothed.forces, smoothed.sigma)
                 smoothed.nis[:] = scratch.nis
                 smoothed.rows[:] = scratch.rows
@@ -229,10 +240,8 @@ class Engine:
 
 def _empty_store(n: int, n_f: int, length: int = 1) -> dict[str, np.ndarray]:
     return {
-        "x": np.zeros((length, n)), "Ppp": np.zeros((length, N_STATE, N_STATE)),
-        "Ppf": np.zeros((length, N_STATE, n_f)), "Pff": np.zeros((length, n_f, n_f)),
-        "Sp": np.zeros((length, N_STATE, N_STATE)), "Sf": np.zeros((length, N_STATE, n_f)),
-        "W": np.zeros((length, n, MAX_ROWS)), "Hw": np.zeros((length, MAX_ROWS, n)),
+        "x": np.zeros((length, n)), "P": np.zeros((length, n, n)),
+        "top": np.zeros((length, N_STATE, n)), "W": np.zeros((length, n, MAX_ROWS)), "Hw": np.zeros((length, MAX_ROWS, n)),
         "e": np.zeros((length, MAX_ROWS)), "m": np.zeros(length, dtype=np.int64),
         "hf": np.zeros((length, n_f)),
     }

@@ -27,20 +27,34 @@ class EkfNoise:
     plant_accel_density : density of unmodelled generalised accelerations
         [m/s^2/sqrt(Hz) for translation, rad/s^2/sqrt(Hz) for rotation], covering the
         paper model's omissions (the haulage masses' velocity terms).
+    force_residual : per force, standard deviation of its broadband part (chip
+        breakage, pick impacts) that no shaping filter holds [N, N m]. It reaches the
+        strains and accelerometers directly (extra measurement noise) and the velocities
+        through the dynamics (process noise, white over ``residual_time``).
+    residual_time : correlation time of that broadband part [s].
     gate_probability : a channel group's update is rejected when its NIS exceeds the
-        chi-square quantile of this tail probability.
+        chi-square quantile of this tail probability ...
+    max_gated : ... unless it was rejected in each of the last ``max_gated`` steps: a
+        run that long means the model, not the sample, is off, and the update is taken.
     """
 
     step_density: tuple[float, ...]
     harmonic_density: tuple[float, ...]
+    force_residual: tuple[float, ...] = (4e3, 4e3, 1.5e3, 1.5e3, 1.5e3, 1.5e3, 1.5e3, 1.5e3)
     plant_accel_density: float = 1e-3
+    residual_time: float = 0.005
     gate_probability: float = 1e-9
+    max_gated: int = 5
 
     def __post_init__(self) -> None:
         for name in ("step_density", "harmonic_density"):
             v = getattr(self, name)
             if len(v) != len(FORCE_NAMES) or any(not (x > 0 and math.isfinite(x)) for x in v):
                 raise ValueError(f"EkfNoise.{name} needs {len(FORCE_NAMES)} positive values")
+        if len(self.force_residual) != len(FORCE_NAMES) or min(self.force_residual) < 0:
+            raise ValueError(f"EkfNoise.force_residual needs {len(FORCE_NAMES)} values >= 0")
+        if self.max_gated < 0:
+            raise ValueError("EkfNoise.max_gated must be >= 0")
         if not 0 < self.gate_probability < 0.5:
             raise ValueError("EkfNoise.gate_probability must lie in (0, 0.5)")
 

@@ -38,6 +38,9 @@ __all__ = ["EngineRun", "EstimateOptions", "EstimateResult", "estimate_log", "re
 
 ProgressFn = Callable[[float, float], None]
 MARGIN_NS = 200_000_000
+#: Haulage speed below which the estimator's skid friction fades to zero [m/s] (Coulomb
+#: friction regularised: at rest the static friction is unknown, in motion it is mu F_n).
+FRICTION_SPEED = 0.01
 SCHEMA_VERSION = 1
 
 
@@ -209,7 +212,7 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
         t_a = int(grid.time_ns(k0)) - MARGIN_NS
         t_b = int(grid.time_ns(k1)) + MARGIN_NS
         span = read_span(reader, t_a, t_b)
-        prob = build_problem(span, grid, k0, k1, stiction_speed=params.skids.stiction_speed)
+        prob = build_problem(span, grid, k0, k1, stiction_speed=FRICTION_SPEED)
         if i not in counted:
             counted.add(i)
             for topic, n in prob.dropped_nan.items():

@@ -86,7 +86,7 @@ class Problem:
     k1: int
     theta_p: np.ndarray      # (N, 3)
     s_f: np.ndarray          # (N,)
-    u_mid: np.ndarray        # (N, 6) at t_k + dt/2
+    u_mid: np.ndarray        # (N, 6) mean over [t_k, t_k + dt]
     u_k: np.ndarray          # (N, 6) at t_k
     u_rate: np.ndarray       # (N, 6) slope of u around t_k [unit/s]
     drum_theta: np.ndarray   # (N, 2) unwrapped
@@ -131,7 +131,6 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
     N = k1 - k0
     k = np.arange(k0, k1)
     t_rel = k * grid.dt                              # seconds since t0
-    t_mid = t_rel + 0.5 * grid.dt
 
     def input_at(name: str, t: np.ndarray) -> np.ndarray:
         topic, fld = INPUT_FIELDS[name]
@@ -143,7 +142,11 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
         return _interp(t, tt, vv)
 
     u_names = ("F_hl", "F_hr", "T_dl", "T_dr", "M_rl", "M_rr")
-    u_mid = np.column_stack([input_at(nm, t_mid) for nm in u_names])
+    # The mean of each input over the step [t_k, t_k + dt] (what the mean propagation
+    # integrates): Simpson's rule on the linear interpolant of the 100 Hz samples.
+    u_mid = np.zeros((N, 6))
+    for w, f in ((1 / 6, 0.0), (4 / 6, 0.5), (1 / 6, 1.0)):
+        u_mid += w * np.column_stack([input_at(nm, t_rel + f * grid.dt) for nm in u_names])
     u_k = np.column_stack([input_at(nm, t_rel) for nm in u_names])
     h = 0.5 * grid.dt
     u_rate = (np.column_stack([input_at(nm, t_rel + h) for nm in u_names])
@@ -151,7 +154,12 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
     theta_p = np.column_stack([input_at(nm, t_rel) for nm in ("theta_z", "beta_l", "beta_r")])
     drum_theta = np.column_stack([input_at("theta_dl", t_rel), input_at("theta_dr", t_rel)])
     drum_omega = np.column_stack([input_at("omega_l", t_rel), input_at("omega_r", t_rel)])
-    s_f = np.tanh(input_at("d_dot", t_rel) / stiction_speed)
+    # Friction direction from the haulage speed, averaged over 0.1 s: the encoder noise
+    # (1 mm/s) must not flip the friction of a machine at rest.
+    v = np.zeros(N)
+    for f in np.linspace(-0.05, 0.05, 11):
+        v += input_at("d_dot", t_rel + f) / 11
+    s_f = np.tanh(v / stiction_speed)
     face_m = input_at("face_m", t_rel)
 
     groups, taus, zs, steps = [], [], [], []

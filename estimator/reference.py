@@ -29,17 +29,13 @@ class FilterpyEngine(Engine):
     def filter(self, chunks: Iterator[Problem]) -> Iterator[ChunkOutput]:
         n, n_f, d = self.n, self.n_f, self.d
         ekf = ExtendedKalmanFilter(dim_x=n, dim_z=1)
-        P = np.zeros((n, n))
-        P[:N_STATE, :N_STATE] = self.Ppp
-        P[:N_STATE, N_STATE:] = self.Ppf
-        P[N_STATE:, :N_STATE] = self.Ppf.T
-        P[N_STATE:, N_STATE:] = self.Pff
         ekf.x = self.xs.copy()
-        ekf.P = P
+        ekf.P = self.P.copy()
         first = self.first
         Hg = np.zeros((3, n))
         hg = np.zeros(3)
         Jg = np.zeros((3, 6))
+        Fg = np.zeros((3, 8))
         hf = np.empty(n_f)
         jf = np.empty(n_f)
         for prob in chunks:
@@ -70,13 +66,13 @@ class FilterpyEngine(Engine):
                     ekf.predict_x = lambda u=0, x_new=x_new: setattr(ekf, "x", x_new.copy())
                     ekf.predict()
                 first = False
-                rows_H, rows_z, rows_h, rows_J = [], [], [], []
+                rows_H, rows_z, rows_h, rows_J, rows_F = [], [], [], [], []
                 a, b = prob.step_ptr[i], prob.step_ptr[i + 1]
                 x_p = ekf.x[:N_STATE] * d[:N_STATE]
                 x_f = ekf.x[N_STATE:] * d[N_STATE:]
                 if b > a:
-                    A, B, G = K._plant.state_jacobians(x_p, prob.theta_p[i], self.pv,
-                                                       prob.s_f[i], False)
+                    A, B, G, f0_k = K.model_jacobians(x_p, prob.theta_p[i], self.pv,
+                                                      prob.s_f[i], prob.u_k[i])
                     Hx = K._meas.h_x_jacobian(prob.theta_p[i])
                     D_y, D_u = K._meas.h_eps_jacobians(prob.theta_p[i], self.pv, prob.s_f[i])
                     C, q, dq = K._meas.accel_map(x_p, prob.theta_p[i], self.pv)
@@ -90,18 +86,21 @@ class FilterpyEngine(Engine):
                         x_p, x_f, prob.theta_p[i], prob.s_f[i], prob.u_k[i], prob.u_rate[i],
                         prob.drum_theta[i], prob.drum_omega[i], self.pv, self.force_of,
                         self.order_of, self.kind_of, self.drum_of, self.group_kinds[g], nk,
-                        taus, sel.size, self.strain_gain, A, B, G, Hx, D_y, D_u, C, q, dq,
-                        Hg, hg, Jg)
+                        taus, sel.size, self.strain_gain, A, B, G, f0_k, Hx, D_y, D_u, C, q,
+                        dq,
+                        Hg, hg, Jg, Fg)
                     for r in range(nk):
                         sd = self.kind_sd[self.group_kinds[g, r]] / np.sqrt(sel.size)
                         rows_H.append(Hg[r] * d / sd)
                         rows_z.append(prob.obs_z[sel, r].mean() / sd)
                         rows_h.append(hg[r] / sd)
                         rows_J.append(Jg[r] * np.sqrt(self.u_var) / sd)
+                        rows_F.append(Fg[r] * np.sqrt(self.f_var) / sd)
                 if rows_H:
                     H = np.array(rows_H)
                     Ju = np.array(rows_J)
-                    R = np.eye(len(rows_z)) + Ju @ Ju.T
+                    Jf = np.array(rows_F)
+                    R = np.eye(len(rows_z)) + Ju @ Ju.T + Jf @ Jf.T
                     h = np.array(rows_h)
                     ekf.update(np.array(rows_z), HJacobian=lambda _x, H=H: H,
                                Hx=lambda _x, h=h: h, R=R)
@@ -115,8 +114,6 @@ class FilterpyEngine(Engine):
                     h = np.where(self.force_of == j, hf * d[N_STATE:], 0.0)
                     out.sigma[i, j] = np.sqrt(max(h @ ekf.P[N_STATE:, N_STATE:] @ h, 0.0))
             self.xs = ekf.x.copy()
-            self.Ppp = ekf.P[:N_STATE, :N_STATE].copy()
-            self.Ppf = ekf.P[:N_STATE, N_STATE:].copy()
-            self.Pff = ekf.P[N_STATE:, N_STATE:].copy()
+            self.P = ekf.P.copy()
             self.first = first
             yield out

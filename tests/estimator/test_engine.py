@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,8 @@ from tests.conftest import assert_close
 from tests.estimator.synthetic import T0_NS, generate
 
 SEED = 7
+#: The synthetic forces are exactly steps plus harmonics: no broadband residual.
+NOISE = dataclasses.replace(DEFAULT_TUNING, force_residual=(0.0,) * 8)
 
 
 @pytest.fixture(scope="module")
@@ -40,8 +44,8 @@ def test_engine_matches_filterpy_step_for_step(params: ShearerParams, synthetic)
     short = Grid(grid.t0_ns, grid.dt, 120)
     prob = build_problem(span, short, 0, 120, stiction_speed=params.skids.stiction_speed)
     design = DESIGNS["harmonic7-step-normal"]
-    ours = Engine(params, design, DEFAULT_TUNING, short, params.strain.as_array(), gating=False)
-    ref = FilterpyEngine(params, design, DEFAULT_TUNING, short, params.strain.as_array())
+    ours = Engine(params, design, NOISE, short, params.strain.as_array(), gating=False)
+    ref = FilterpyEngine(params, design, NOISE, short, params.strain.as_array())
     a = next(ours.filter(iter([prob])))
     b = next(ref.filter(iter([prob])))
     scale = np.abs(b.forces).max(axis=0)
@@ -54,7 +58,7 @@ def test_engine_matches_filterpy_step_for_step(params: ShearerParams, synthetic)
 def test_recovers_known_forces_filter_and_smoother(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
     span, truth, grid = synthetic
     probs = chunks(span, grid, params)
-    eng = Engine(params, DESIGNS["harmonic7"], DEFAULT_TUNING, grid, params.strain.as_array())
+    eng = Engine(params, DESIGNS["harmonic7"], NOISE, grid, params.strain.as_array())
     res = list(eng.smooth(lambda i: probs[i], len(probs)))[::-1]
     filt = np.concatenate([r[0].forces for r in res])
     smooth = np.concatenate([r[1].forces for r in res])
@@ -84,7 +88,7 @@ def test_internal_model_principle_orders_the_designs(params: ShearerParams, synt
     ss = slice(200, 650)
     rmse = {}
     for name in ("step", "offset-sine", "harmonic7"):
-        eng = Engine(params, DESIGNS[name], DEFAULT_TUNING, grid, params.strain.as_array())
+        eng = Engine(params, DESIGNS[name], NOISE, grid, params.strain.as_array())
         out = next(eng.filter(iter([prob])))
         err = out.forces[ss, 2:] - yt[ss, 2:]          # the six cutting loads
         rmse[name] = float(np.mean(np.sqrt((err ** 2).mean(axis=0)) / np.abs(yt[ss, 2:].mean(0))))
@@ -94,7 +98,7 @@ def test_internal_model_principle_orders_the_designs(params: ShearerParams, synt
 def test_covariance_stays_symmetric_positive_definite(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
     span, _, grid = synthetic
     prob = build_problem(span, grid, 0, 300, stiction_speed=params.skids.stiction_speed)
-    eng = Engine(params, DESIGNS["harmonic7-step-normal"], DEFAULT_TUNING, grid,
+    eng = Engine(params, DESIGNS["harmonic7-step-normal"], NOISE, grid,
                  params.strain.as_array())
     next(eng.filter(iter([prob])))
     P = np.block([[eng.Ppp, eng.Ppf], [eng.Ppf.T, eng.Pff]])
