@@ -7,25 +7,21 @@ when nothing else tells which channels it holds. A damaged file (truncated, corr
 summary) raises, unless ``allow_damaged`` is set: then it is scanned too, up to the
 first damaged record, and the losses are recorded in a :class:`DamageTracker`.
 
-:func:`load_chunk` reads, decompresses and CRC-checks one chunk; :func:`walk_records`
-iterates the records inside it. Every offset and length read from the file is checked
-before use, so garbage ends in a :class:`~formats.errors.FormatError`.
+Every offset and length read from the file is checked before use, so garbage ends in a
+:class:`~formats.errors.FormatError`.
 """
 
 from __future__ import annotations
 
 import os
 import stat
-import threading
 import zlib
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
 
-import zstandard
-
 from formats import records as rec
+from formats.chunks import MAX_CHUNK_BYTES, load_chunk, walk_records
 from formats.damage import DamageTracker
 from formats.errors import (
     CorruptChunkError,
@@ -48,21 +44,10 @@ from formats.records import (
     StatisticsRecord,
 )
 
-__all__ = ["ChunkRef", "LogIndex", "build_index", "load_chunk", "open_log", "walk_records"]
+__all__ = ["ChunkRef", "LogIndex", "build_index", "open_log"]
 
-#: Largest uncompressed chunk accepted (a guard against garbage sizes).
-MAX_CHUNK_BYTES = 1 << 30
 #: Bytes read to parse a chunk header (fixed fields + a short compression name).
 _CHUNK_HEAD_READ = rec.CHUNK_HEAD.size + 4 + 64 + 8
-#: One zstd decompression context per thread (creating one costs more than a chunk).
-_local = threading.local()
-
-
-def _zstd() -> zstandard.ZstdDecompressor:
-    dctx: zstandard.ZstdDecompressor | None = getattr(_local, "zstd", None)
-    if dctx is None:
-        dctx = _local.zstd = zstandard.ZstdDecompressor()
-    return dctx
 
 
 @dataclass(slots=True)
@@ -647,99 +632,3 @@ def build_index(path: Path, f: BinaryIO, size: int, allow_damaged: bool) -> LogI
         If damaged and not ``allow_damaged``.
     """
     return _Builder(path, f, size, allow_damaged).build()
-
-
-def load_chunk(f: BinaryIO, chunk: ChunkRef, index: LogIndex) -> bytes:
-    """Read a chunk's records: decompressed and CRC-checked (or inline records as is).
-
-    Raises
-    ------
-    CorruptChunkError
-        If the record is not where the index says, does not decompress, or fails its
-        CRC.
-    UnsupportedLogError
-        If the compression is lz4 and the ``lz4`` package is missing.
-    """
-    where = f"{index.path}: chunk at byte {chunk.offset}"
-    raw = _read_at(f, chunk.offset, chunk.length)
-    if len(raw) != chunk.length:
-        raise CorruptChunkError(f"{where}: only {len(raw)} of its {chunk.length} bytes exist")
-    if chunk.inline:
-        return raw
-    try:
-        if len(raw) < RECORD_PREFIX.size:
-            raise RecordError(f"{len(raw)} bytes cannot hold a Chunk record")
-        op, length = RECORD_PREFIX.unpack_from(raw, 0)
-        if op != Op.CHUNK or 9 + length != chunk.length:
-            raise RecordError(
-                f"expected a Chunk record of {chunk.length} bytes, found opcode"
-                f" {op:#04x} of {9 + length}"
-            )
-        hdr = rec.parse_chunk_header(raw, 9, chunk.length)
-    except RecordError as err:
-        raise CorruptChunkError(f"{where}: {err}") from err
-    compressed = memoryview(raw)[hdr.records_offset : hdr.records_offset + hdr.records_size]
-    usize = hdr.uncompressed_size
-    if usize > MAX_CHUNK_BYTES:
-        raise CorruptChunkError(
-            f"{where}: declares {usize} uncompressed bytes (limit {MAX_CHUNK_BYTES})"
-        )
-    data: bytes
-    if hdr.compression == "":
-        data = bytes(compressed)
-    elif hdr.compression == "zstd":
-        try:
-            declared = zstandard.frame_content_size(compressed)
-            if declared not in (-1, usize):
-                raise CorruptChunkError(
-                    f"{where}: zstd frame holds {declared} bytes, the chunk declares {usize}"
-                )
-            data = _zstd().decompress(compressed, max_output_size=usize)
-        except zstandard.ZstdError as err:
-            raise CorruptChunkError(f"{where}: zstd data does not decompress: {err}") from err
-    elif hdr.compression == "lz4":
-        try:
-            import lz4.frame  # type: ignore[import-not-found]  # noqa: PLC0415 - optional
-        except ImportError as err:
-            raise UnsupportedLogError(f"{where}: lz4 chunks need the lz4 package") from err
-        try:
-            data = lz4.frame.decompress(bytes(compressed))
-        except (RuntimeError, ValueError) as err:  # what lz4 raises on bad data
-            raise CorruptChunkError(f"{where}: lz4 data does not decompress: {err}") from err
-    else:
-        raise CorruptChunkError(f"{where}: unknown compression {hdr.compression!r}")
-    if len(data) != usize:
-        raise CorruptChunkError(f"{where}: decompressed to {len(data)} bytes, expected {usize}")
-    if hdr.uncompressed_crc:
-        actual = zlib.crc32(data)
-        if actual != hdr.uncompressed_crc:
-            raise CorruptChunkError(
-                f"{where}: CRC mismatch (computed {actual:#010x}, stored"
-                f" {hdr.uncompressed_crc:#010x})"
-            )
-    return data
-
-
-def walk_records(data: bytes | memoryview, where: str) -> Iterator[tuple[int, int, int]]:
-    """Iterate ``(opcode, content start, content end)`` over back-to-back records.
-
-    Raises
-    ------
-    CorruptChunkError
-        If a record runs past the end of ``data``.
-    """
-    n = len(data)
-    pos = 0
-    unpack = RECORD_PREFIX.unpack_from
-    while pos < n:
-        if pos + 9 > n:
-            raise CorruptChunkError(f"{where}: a record header is cut at byte {pos} of {n}")
-        op, length = unpack(data, pos)
-        start = pos + 9
-        end = start + length
-        if end > n:
-            raise CorruptChunkError(
-                f"{where}: record at byte {pos} runs {end - n} bytes past the end"
-            )
-        yield op, start, end
-        pos = end

@@ -16,7 +16,6 @@ Time filters are half-open: ``start_ns <= log_time_ns < end_ns``.
 from __future__ import annotations
 
 import heapq
-import itertools
 import os
 from collections.abc import Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -29,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formats.cdr import Codec, codec_for
+from formats.chunks import load_chunk, walk_records
 from formats.columnar import Leaf, columns_from_messages, decode_records, leaves
 from formats.columns import Columns
 from formats.damage import DamageReport, DamageTracker
@@ -43,9 +43,10 @@ from formats.errors import (
     UnknownMessageTypeError,
     UnsupportedLogError,
 )
-from formats.index import ChunkRef, LogIndex, build_index, load_chunk, open_log, walk_records
+from formats.index import ChunkRef, LogIndex, build_index, open_log
 from formats.msgdefs import default_registry
 from formats.records import MESSAGE_HEAD, ChannelRecord, Op
+from formats.rows import I64_MAX, RowBlock, batches, fill, ordered
 
 __all__ = ["DEFAULT_BATCH_NS", "ChannelInfo", "LogReader"]
 
@@ -54,12 +55,6 @@ DEFAULT_BATCH_NS = 60_000_000_000
 #: Chunks decompressed ahead of the one being decoded (on worker threads).
 _PREFETCH = 3
 _unpack_head = MESSAGE_HEAD.unpack_from
-_I64_MIN, _I64_MAX = -(2**63), 2**63 - 1
-
-
-def _clamp64(value: int) -> int:
-    """``value`` limited to the int64 range of the time columns."""
-    return min(max(value, _I64_MIN), _I64_MAX)
 
 
 class ChannelInfo(NamedTuple):
@@ -92,26 +87,6 @@ class _Topic:
     info: ChannelInfo
     ids: tuple[int, ...]
     channel: ChannelRecord
-
-
-@dataclass
-class _Part:
-    """Rows decoded from chunks, with their ordering keys (chunk and record offsets)."""
-
-    times: NDArray[np.int64]
-    chunk_offsets: NDArray[np.int64]
-    offsets: NDArray[np.int64]
-    cols: dict[str, NDArray[Any]]
-
-    @classmethod
-    def of_chunk(
-        cls,
-        times: NDArray[np.int64],
-        chunk_offset: int,
-        offsets: NDArray[np.int64],
-        cols: dict[str, NDArray[Any]],
-    ) -> _Part:
-        return cls(times, np.full(len(times), chunk_offset, np.int64), offsets, cols)
 
 
 class LogReader:
@@ -560,7 +535,7 @@ class LogReader:
         start_ns: int | None,
         end_ns: int | None,
         fast: bool,
-    ) -> Iterator[tuple[ChunkRef, _Part | None]]:
+    ) -> Iterator[tuple[ChunkRef, RowBlock | None]]:
         """Decode the topic chunk by chunk (chunks in start-time order)."""
         ids = set(t.ids)
         fast = fast and len(ids) == 1 and not any(leaf.kind == "obj" for leaf in all_leaves)
@@ -591,7 +566,7 @@ class LogReader:
         *,
         start_ns: int | None,
         end_ns: int | None,
-    ) -> _Part | None:
+    ) -> RowBlock | None:
         only_this = (chunk.counts is not None and set(chunk.counts) <= {cid}) or (
             set(chunk.message_index_offsets) == {cid}
         )
@@ -619,7 +594,7 @@ class LogReader:
             if not keep.all():
                 times, offs = times[keep], offs[keep]
                 cols = {k: v[keep] for k, v in cols.items()}
-        return _Part.of_chunk(times, chunk.offset, offs, cols)
+        return RowBlock.of_chunk(times, chunk.offset, offs, cols)
 
     def _offsets(self, data: bytes, cid: int, chunk: ChunkRef) -> NDArray[np.int64] | None:
         where = f"{self._path}: chunk at byte {chunk.offset}"
@@ -646,7 +621,7 @@ class LogReader:
         *,
         start_ns: int | None,
         end_ns: int | None,
-    ) -> _Part | None:
+    ) -> RowBlock | None:
         items = self._chunk_messages(chunk, data, ids, start_ns, end_ns)
         if items is None:
             return None
@@ -667,42 +642,12 @@ class LogReader:
                 continue
             times.append(log_time)
             offsets.append(offset)
-        return _Part.of_chunk(
+        return RowBlock.of_chunk(
             np.array(times, dtype=np.uint64).astype(np.int64),
             chunk.offset,
             np.array(offsets, dtype=np.int64),
             columns_from_messages(wanted, messages),
         )
-
-    @staticmethod
-    def _ordered(parts: list[_Part], wanted: list[Leaf]) -> _Part:
-        """Concatenate parts; sort rows by (log time, chunk offset, record offset)."""
-        if not parts:
-            empty = np.empty(0, np.int64)
-            cols = {leaf.name: np.empty((0, *leaf.shape), leaf.dtype) for leaf in wanted}
-            return _Part(empty, empty, empty, cols)
-        if len(parts) == 1:
-            joined = parts[0]
-        else:
-            joined = _Part(
-                np.concatenate([p.times for p in parts]),
-                np.concatenate([p.chunk_offsets for p in parts]),
-                np.concatenate([p.offsets for p in parts]),
-                {k: np.concatenate([p.cols[k] for p in parts]) for k in parts[0].cols},
-            )
-        times, coff, offs = joined.times, joined.chunk_offsets, joined.offsets
-        if len(times) > 1:
-            dt, dc, do = times[1:] - times[:-1], coff[1:] - coff[:-1], offs[1:] - offs[:-1]
-            unordered = (dt < 0) | ((dt == 0) & ((dc < 0) | ((dc == 0) & (do < 0))))
-            if unordered.any():
-                order = np.lexsort((offs, coff, times))
-                joined = _Part(
-                    times[order],
-                    coff[order],
-                    offs[order],
-                    {k: v[order] for k, v in joined.cols.items()},
-                )
-        return joined
 
     def read_columns(
         self,
@@ -752,7 +697,7 @@ class LogReader:
         capacity = self._capacity(t, start_ns, end_ns)
         if capacity is None:  # counts unknown: collect copies, then concatenate
             parts = [
-                _Part(
+                RowBlock(
                     p.times,
                     p.chunk_offsets,
                     p.offsets,
@@ -763,9 +708,9 @@ class LogReader:
                 )
                 if p is not None and len(p.times)
             ]
-            rows = self._ordered(parts, wanted)
+            rows = ordered(parts, wanted)
         else:  # one copy of each column, straight from the chunk buffers
-            rows = self._fill(
+            rows = fill(
                 capacity,
                 wanted,
                 self._parts(
@@ -794,37 +739,6 @@ class LogReader:
                     return None
                 total += counts.get(cid, 0)
         return total
-
-    def _fill(
-        self, capacity: int, wanted: list[Leaf], parts: Iterator[tuple[ChunkRef, _Part | None]]
-    ) -> _Part:
-        """Copy parts into preallocated columns (growing them if an index lied)."""
-        times = np.empty(capacity, np.int64)
-        coffs = np.empty(capacity, np.int64)
-        offs = np.empty(capacity, np.int64)
-        cols = {leaf.name: np.empty((capacity, *leaf.shape), leaf.dtype) for leaf in wanted}
-        n = 0
-        for _chunk, part in parts:
-            if part is None or not len(part.times):
-                continue
-            k = len(part.times)
-            if n + k > len(times):
-                grow = max(k, len(times))
-                times = np.concatenate([times[:n], np.empty(grow + k, np.int64)])
-                coffs = np.concatenate([coffs[:n], np.empty(grow + k, np.int64)])
-                offs = np.concatenate([offs[:n], np.empty(grow + k, np.int64)])
-                cols = {
-                    name: np.concatenate([c[:n], np.empty((grow + k, *c.shape[1:]), c.dtype)])
-                    for name, c in cols.items()
-                }
-            times[n : n + k] = part.times
-            coffs[n : n + k] = part.chunk_offsets
-            offs[n : n + k] = part.offsets
-            for name, col in cols.items():
-                col[n : n + k] = part.cols[name]
-            n += k
-        joined = _Part(times[:n], coffs[:n], offs[:n], {k: v[:n] for k, v in cols.items()})
-        return self._ordered([joined], wanted)
 
     def iter_columns(
         self,
@@ -857,7 +771,7 @@ class LogReader:
         Columns
             One per non-empty batch, in time order.
         """
-        if not isinstance(batch_ns, int) or not 0 < batch_ns <= _I64_MAX:
+        if not isinstance(batch_ns, int) or not 0 < batch_ns <= I64_MAX:
             raise ValueError(f"batch_ns must be a positive int64, got {batch_ns!r}")
         prepared = self._prepare(topic, fields, msgtype)
         return self._batches(topic, prepared, start_ns, end_ns, batch_ns, fast=fast)
@@ -873,52 +787,10 @@ class LogReader:
         fast: bool,
     ) -> Iterator[Columns]:
         t, codec, all_leaves, wanted = prepared
-        pending: list[_Part] = []
-        t0: int | None = None if start_ns is None else _clamp64(start_ns)
-
-        def emit(limit: int | None) -> Iterator[Columns]:
-            nonlocal pending
-            if not pending or t0 is None:
-                return
-            rows = self._ordered(pending, wanted)
-            times = rows.times
-            if limit is None:
-                cut = len(times)
-            else:
-                boundary = t0 + ((_clamp64(limit) - t0) // batch_ns) * batch_ns
-                cut = int(np.searchsorted(times, _clamp64(boundary), side="left"))
-            if cut:
-                window = (times[:cut] - t0) // batch_ns
-                bounds = [0, *(np.flatnonzero(np.diff(window)) + 1).tolist(), cut]
-                for a, b in itertools.pairwise(bounds):
-                    yield Columns(
-                        topic,
-                        codec.name,
-                        times[a:b],
-                        {leaf.name: rows.cols[leaf.name][a:b] for leaf in wanted},
-                    )
-            pending = []
-            if cut < len(times):
-                pending = [
-                    _Part(
-                        times[cut:],
-                        rows.chunk_offsets[cut:],
-                        rows.offsets[cut:],
-                        {k: v[cut:] for k, v in rows.cols.items()},
-                    )
-                ]
-
-        for chunk, part in self._parts(
+        parts = self._parts(
             t, codec, all_leaves, wanted, start_ns=start_ns, end_ns=end_ns, fast=fast
-        ):
-            if t0 is None:
-                # Chunks come in start-time order: the first starts earliest. (Clamped:
-                # a damaged chunk header may hold any uint64.)
-                t0 = _clamp64(chunk.start_ns)
-            yield from emit(chunk.start_ns)
-            if part is not None and len(part.times):
-                pending.append(part)
-        yield from emit(None)
+        )
+        yield from batches(topic, codec.name, wanted, parts, start_ns=start_ns, batch_ns=batch_ns)
 
     # --- checking ---------------------------------------------------------------------------
 

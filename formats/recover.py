@@ -15,11 +15,11 @@ import os
 import numpy as np
 
 from formats.atomic import AtomicOutput
+from formats.chunks import walk_records
 from formats.columnar import BODY_OFFSET
 from formats.container import McapSink
 from formats.damage import DamageReport
 from formats.errors import CorruptChunkError, UnwritableOutputError, WriterUsageError
-from formats.index import walk_records
 from formats.reader import LogReader
 from formats.records import MESSAGE_HEAD, Op
 from formats.writer import LIBRARY

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 from formats import LogReader
+from formats.chunks import load_chunk, walk_records
 from formats.columnar import Leaf, leaves
-from formats.index import load_chunk, walk_records
 from formats.msgdefs import default_registry
 from formats.records import MESSAGE_HEAD, Op
 
