@@ -472,12 +472,11 @@ def run_filter(
                              drum_omega[k], pv, force_of, order_of, kind_of, drum_of,
                              group_kinds[g], nk, taus, n_s, strain_gain, A, B, G, f0_k,
                              Hx, D_y, D_u, C, q, dq, Hg, hg, Jg, Fg)
-            grp_start[n_groups] = m
-            grp_len[n_groups] = nk
-            grp_id[n_groups] = g
-            n_groups += 1
+            m_group = m
             for r in range(nk):
                 kind = group_kinds[g, r]
+                if not np.isfinite(kind_sd[kind]):
+                    continue                       # an excluded measurement
                 sd = kind_sd[kind] / np.sqrt(n_s)
                 for c in range(n):
                     H[m, c] = Hg[r, c] * d[c] / sd
@@ -487,6 +486,11 @@ def run_filter(
                 for c in range(8):
                     JF[m, c] = Fg[r, c] * sq_f[c] / sd
                 m += 1
+            if m > m_group:
+                grp_start[n_groups] = m_group
+                grp_len[n_groups] = m - m_group
+                grp_id[n_groups] = g
+                n_groups += 1
         out_gated[k] = 0
         m_used = 0
         if m > 0:

@@ -57,7 +57,7 @@ class Engine:
 
     def __init__(self, params: ShearerParams, design: ShapingDesign, noise: EkfNoise,
                  grid: Grid, strain_gains: Sequence[float], *, segment: int = 256,
-                 gating: bool = True) -> None:
+                 gating: bool = True, exclude: Sequence[str] = ()) -> None:
         self.params = params
         self.design = design
         self.noise = noise
@@ -85,6 +85,10 @@ class Engine:
             s.cylinder_moment_sd ** 2 / s.hydraulics_rate,
             s.cylinder_moment_sd ** 2 / s.hydraulics_rate])
         self.kind_sd = kind_sd(params)
+        from model.measurement import MEASUREMENT_NAMES
+
+        for name in exclude:   # an infinite sd: the row carries no information
+            self.kind_sd[MEASUREMENT_NAMES.index(name)] = np.inf
         # variance of one sample of each known input (enters the innovation covariance)
         self.u_var = np.array([s.haulage_force_sd, s.haulage_force_sd, s.drive_torque_sd,
                                s.drive_torque_sd, s.cylinder_moment_sd,

@@ -56,6 +56,9 @@ class EstimateOptions:
     strain_gains: tuple[float, float, float] | None = None
     calibration_source: str = "nominal"
     noise: EkfNoise = DEFAULT_TUNING
+    #: measurement kinds (MEASUREMENT_NAMES) to leave out, e.g. the arm strains while
+    #: calibrating their gains
+    exclude: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         get_design(self.design)
@@ -68,6 +71,11 @@ class EstimateOptions:
                              "add --no-smoother")
         if self.chunk_s < 1.0:
             raise ValueError("chunk_s must be at least 1 s")
+        from model.measurement import MEASUREMENT_NAMES
+
+        unknown = [m for m in self.exclude if m not in MEASUREMENT_NAMES]
+        if unknown:
+            raise ValueError(f"unknown measurement {unknown[0]!r} in exclude")
 
 
 @dataclass(slots=True)
@@ -223,9 +231,10 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
     if options.engine == "filterpy":
         from .reference import FilterpyEngine
 
-        engine: Engine = FilterpyEngine(params, design, options.noise, grid, gains)
+        engine: Engine = FilterpyEngine(params, design, options.noise, grid, gains,
+                                        exclude=options.exclude)
     else:
-        engine = Engine(params, design, options.noise, grid, gains)
+        engine = Engine(params, design, options.noise, grid, gains, exclude=options.exclude)
     filtered: list[ChunkOutput | None] = [None] * n_chunks
     smoothed: list[ChunkOutput | None] = [None] * n_chunks
     if options.smoother:

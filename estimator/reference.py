@@ -90,6 +90,8 @@ class FilterpyEngine(Engine):
                         dq,
                         Hg, hg, Jg, Fg)
                     for r in range(nk):
+                        if not np.isfinite(self.kind_sd[self.group_kinds[g, r]]):
+                            continue
                         sd = self.kind_sd[self.group_kinds[g, r]] / np.sqrt(sel.size)
                         rows_H.append(Hg[r] * d / sd)
                         rows_z.append(prob.obs_z[sel, r].mean() / sd)

@@ -48,7 +48,7 @@ __all__ = [
 ]
 
 #: The parameter-file layout this code reads.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 Constraint = Literal["positive", "nonnegative", "fraction", "any", "count"]
 

@@ -41,13 +41,13 @@ def test_unknown_key_and_bad_toml(tmp_path: Path) -> None:
     with pytest.raises(ParamsError, match=r"unknown key \[arm\]\.J_x, line"):
         load_params(path)
     bad = tmp_path / "bad.toml"
-    bad.write_text("format_version = 1\n[chassis\nM_c = 1\n")
+    bad.write_text("format_version = 2\n[chassis\nM_c = 1\n")
     with pytest.raises(ParamsError, match=r"bad\.toml: not valid TOML.*line 2"):
         load_params(bad)
 
 
 def test_wrong_version_missing_file_and_directory(tmp_path: Path) -> None:
-    path = write_variant(tmp_path, "format_version = 1", "format_version = 99")
+    path = write_variant(tmp_path, "format_version = 2", "format_version = 99")
     with pytest.raises(ParamsError, match="format_version is 99"):
         load_params(path)
     with pytest.raises(ParamsError, match="not found"):
