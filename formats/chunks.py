@@ -88,7 +88,7 @@ def load_chunk(f: BinaryIO, chunk: ChunkRef, index: LogIndex) -> bytes:
             raise CorruptChunkError(f"{where}: zstd data does not decompress: {err}") from err
     elif hdr.compression == "lz4":
         try:
-            import lz4.frame  # type: ignore[import-not-found]  # noqa: PLC0415 - optional
+            import lz4.frame  # type: ignore[import-not-found]
         except ImportError as err:
             raise UnsupportedLogError(f"{where}: lz4 chunks need the lz4 package") from err
         try:

@@ -113,7 +113,7 @@ class Columns(Mapping[str, NDArray[Any]]):
             If pyarrow is not installed.
         """
         try:
-            import pyarrow as pa  # noqa: PLC0415 - optional dependency, imported lazily
+            import pyarrow as pa
         except ImportError as err:  # pragma: no cover - pyarrow is a project dependency
             raise ImportError("Columns.to_arrow() needs pyarrow (pip install pyarrow)") from err
         arrays: list[Any] = [pa.array(self.log_time_ns)]

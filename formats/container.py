@@ -10,13 +10,15 @@ reader that scans a damaged file finds them without decompressing anything; they
 repeated in the summary. Each channel has its own open chunk: a chunk holds messages of
 one channel only, which lets a reader skip chunks by channel from the chunk index and
 decode a chunk with one structured dtype. Memory stays bounded by
-``channels x chunk_size``: chunks are compressed and written (on one background thread,
-so that compression overlaps encoding) as soon as they fill up.
+``channels x chunk_size``: chunks are compressed (on two threads, overlapping the
+encoding) and written (on one more, in the order they were closed) as soon as they
+fill up.
 """
 
 from __future__ import annotations
 
 import struct
+import threading
 import zlib
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -38,8 +40,11 @@ Compression = Literal["zstd", "none"]
 #: zstd level: 1 compresses our records nearly as well as 3 at twice the speed.
 ZSTD_LEVEL = 1
 #: Chunks compressed or being written at once (bounds memory when the disk is slow).
+#: Compression runs on two threads, writing on one, in the order chunks were closed.
 MAX_PENDING = 4
 _U64_MAX = (1 << 64) - 1
+#: One zstd compression context per compressor thread.
+_local = threading.local()
 #: Record prefix and the fixed part of a Message record, packed at once.
 _MESSAGE_START = struct.Struct("<BQHIQQ")
 
@@ -101,7 +106,9 @@ class McapSink:
         self._open: dict[int, _OpenChunk] = {}
         self._chunk_indexes: list[ChunkIndexRecord] = []
         self._metadata_indexes: list[tuple[int, int, str]] = []
+        # One thread writes (in submission order); two compress chunks in parallel.
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-writer")
+        self._compressors = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mcap-zstd")
         self._pending: deque[Future[None]] = deque()
         self._pos = 0  # file position, maintained by the worker
         self._submit(self._write, rec.MAGIC + rec.header_record(profile, library))
@@ -117,23 +124,28 @@ class McapSink:
             self._pending.popleft().result()
         self._pending.append(self._pool.submit(fn, *args))
 
+    def _compress(self, data: bytearray) -> tuple[int, bytes | bytearray, str]:
+        """CRC and compressed bytes of a chunk's records (on a compressor thread)."""
+        crc = zlib.crc32(data)
+        if self._compression == "zstd":
+            cctx: zstandard.ZstdCompressor | None = getattr(_local, "cctx", None)
+            if cctx is None:
+                cctx = _local.cctx = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+            return crc, cctx.compress(data), "zstd"
+        return crc, data, ""
+
     def _write_chunk(
         self,
         channel_id: int,
         data: bytearray,
-        times: NDArray[np.uint64],
-        offsets: NDArray[np.uint64],
+        compressing: Future[tuple[int, bytes | bytearray, str]],
+        index: tuple[NDArray[np.uint64], NDArray[np.uint64]],
         span: tuple[int, int],
     ) -> None:
+        """Write a chunk and its message index (on the writer thread, in order)."""
+        times, offsets = index
         start_ns, end_ns = span
-        crc = zlib.crc32(data)
-        if self._compression == "zstd":
-            compressed: bytes | bytearray = zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress(
-                data
-            )
-            name = "zstd"
-        else:
-            compressed, name = data, ""
+        crc, compressed, name = compressing.result()
         chunk_offset = self._pos
         self._write(
             rec.chunk_record_head(
@@ -300,12 +312,13 @@ class McapSink:
         times = np.concatenate(chunk.times)
         offsets = np.concatenate(chunk.offsets)
         self._stats.chunk_count += 1
+        compressing = self._compressors.submit(self._compress, chunk.buf)
         self._submit(
             self._write_chunk,
             channel_id,
             chunk.buf,
-            times,
-            offsets,
+            compressing,
+            (times, offsets),
             (chunk.start_ns, chunk.end_ns),
         )
 
@@ -317,10 +330,13 @@ class McapSink:
         while self._pending:
             self._pending.popleft().result()
         self._pool.shutdown(wait=True)
+        self._compressors.shutdown(wait=True)
 
     def abort(self) -> None:
         """Stop writing (the caller discards the file)."""
+        self._compressors.shutdown(wait=False, cancel_futures=True)
         self._pool.shutdown(wait=True, cancel_futures=True)
+        self._compressors.shutdown(wait=True)
         self._pending.clear()
 
     def _write_summary(self) -> None:
