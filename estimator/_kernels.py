@@ -36,6 +36,9 @@ from numba import njit
 from model import measurement as _meas
 from model import plant as _plant
 
+__all__ = ["MAX_ROWS", "N_P", "compact_rows", "forces_from_state", "measurement_rows",
+           "model_jacobians", "run_backward", "run_filter", "transition"]
+
 N_P = 7
 N_ROW_KINDS = 18
 MAX_ROWS = 24
@@ -80,8 +83,7 @@ def compact_rows(theta: np.ndarray, omega: np.ndarray, tau: float, force_of: np.
     """
     kmax = 0
     for s in range(order_of.shape[0]):
-        if order_of[s] > kmax:
-            kmax = order_of[s]
+        kmax = max(kmax, order_of[s])
     c0 = np.empty((2, kmax + 1))
     s0 = np.empty((2, kmax + 1))
     c1 = np.empty((2, kmax + 1))
@@ -164,7 +166,7 @@ def dot(a: np.ndarray, b: np.ndarray) -> float:
 
 @_jit
 def model_jacobians(x_p: np.ndarray, theta_p: np.ndarray, pv: np.ndarray, s_f: float,
-                    u: np.ndarray):  # type: ignore[no-untyped-def]
+                    u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(A, B, G, f0)`` of the paper's model with one 7x7 inversion: the Jacobians of
     :math:`M^{-1} f_p` and the force-free accelerations :math:`M^{-1} f_p(x_p, 0, u)`."""
     Minv = np.linalg.inv(_plant.mass_matrix(theta_p, pv))
@@ -182,7 +184,8 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
                u_mid: np.ndarray, theta: np.ndarray, omega: np.ndarray, dt: float,
                pv: np.ndarray, force_of: np.ndarray, order_of: np.ndarray,
                kind_of: np.ndarray, drum_of: np.ndarray, q_f: np.ndarray,
-               Qc_p: np.ndarray):  # type: ignore[no-untyped-def]
+               Qc_p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                          np.ndarray]:
     r"""Discretised augmented model over one step (physical units).
 
     Returns ``(x_p_next, Phi_pp, Phi_pf, Q_pp, Q_pf)``; :math:`\Phi_{ff} = I` and
@@ -309,7 +312,8 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f:
     update adds to the innovation covariance; ``Frow[:n_kinds, :]`` with
     :math:`\partial h/\partial y_f`, through which the forces' broadband part (chip
     breakage, pick impacts: what no shaping filter holds) reaches the feedthrough
-    channels (strains, accelerometers) as extra measurement noise. Strain rows are in raw strain units: the
+    channels (strains, accelerometers) as extra measurement noise. Strain rows are in raw
+    strain units: the
     force-equivalent of Eq. (24) divided by the gain ``K_eps``.
     """
     n_f = x_f.shape[0]

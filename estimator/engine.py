@@ -144,7 +144,8 @@ class Engine:
         return Q
 
     # -- kernels ------------------------------------------------------------------------
-    def _run(self, prob: Problem, a: int, b: int, out: ChunkOutput, store: dict | None,
+    def _run(self, prob: Problem, a: int, b: int, out: ChunkOutput,
+             store: dict[str, np.ndarray] | None,
              first: bool) -> None:
         """Filter steps [a, b) (absolute) of ``prob`` in place on the engine state."""
         i0, i1 = a - prob.k0, b - prob.k0
@@ -245,7 +246,8 @@ class Engine:
 def _empty_store(n: int, n_f: int, length: int = 1) -> dict[str, np.ndarray]:
     return {
         "x": np.zeros((length, n)), "P": np.zeros((length, n, n)),
-        "top": np.zeros((length, N_STATE, n)), "W": np.zeros((length, n, MAX_ROWS)), "Hw": np.zeros((length, MAX_ROWS, n)),
+        "top": np.zeros((length, N_STATE, n)), "W": np.zeros((length, n, MAX_ROWS)),
+        "Hw": np.zeros((length, MAX_ROWS, n)),
         "e": np.zeros((length, MAX_ROWS)), "m": np.zeros(length, dtype=np.int64),
         "hf": np.zeros((length, n_f)),
     }

@@ -13,7 +13,7 @@ steps where the haulage speed is within 20 % of its median over that span count.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,7 +26,7 @@ from model.params import ShearerParams
 from model.plant import FORCE_NAMES
 
 from .errors import InputDataError
-from .pipeline import EstimateOptions, EngineRun, run_engine
+from .pipeline import EngineRun, EstimateOptions, run_engine
 
 __all__ = ["DesignScore", "evaluate_log", "steady_mask"]
 
@@ -93,7 +93,8 @@ def _score(run: EngineRun, variant: str, truth: np.ndarray, mask: np.ndarray, de
 
 def evaluate_log(log: Path, params: ShearerParams, designs: Sequence[str], *,
                  strain_gains: tuple[float, float, float] | None = None,
-                 dt: float = 0.02, progress=None) -> list[DesignScore]:  # type: ignore[no-untyped-def]
+                 dt: float = 0.02,
+                 progress: Callable[[float, float], None] | None = None) -> list[DesignScore]:
     """Table 2 rows (filter and smoother) for each design."""
     import time
 

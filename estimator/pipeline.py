@@ -107,7 +107,8 @@ def _fields_by_topic() -> dict[str, list[str]]:
     return {k: sorted(set(v)) for k, v in out.items()}
 
 
-def read_span(reader: LogReader, start_ns: int | None, end_ns: int | None) -> dict[str, dict[str, np.ndarray]]:
+def read_span(reader: LogReader, start_ns: int | None,
+              end_ns: int | None) -> dict[str, dict[str, np.ndarray]]:
     """Read every channel the estimator needs between two times (never /truth)."""
     span: dict[str, dict[str, np.ndarray]] = {}
     for topic, fields in _fields_by_topic().items():
@@ -144,9 +145,9 @@ def _grid(reader: LogReader, dt: float) -> Grid:
         t = np.asarray(cols.log_time_ns)
         firsts.append(int(t[0]))
         lasts.append(int(t[-1]))
-    t0 = max(firsts) + int(round(dt * 1e9))
-    t1 = min(lasts) - int(round(dt * 1e9))
-    n = int((t1 - t0) // int(round(dt * 1e9)))
+    t0 = max(firsts) + round(dt * 1e9)
+    t1 = min(lasts) - round(dt * 1e9)
+    n = int((t1 - t0) // round(dt * 1e9))
     if n < 10:
         raise InputDataError(f"{reader.path}: the channels overlap for less than {10 * dt:.2f} s")
     return Grid(t0, dt, n)
@@ -209,7 +210,7 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
     _check_channels(reader)
     gains = tuple(options.strain_gains or params.strain.as_array())
     grid = _grid(reader, options.dt)
-    steps_per_chunk = max(1, int(round(options.chunk_s / options.dt)))
+    steps_per_chunk = max(1, round(options.chunk_s / options.dt))
     n_chunks = math.ceil(grid.n_steps / steps_per_chunk)
     dropped: dict[str, int] = {}
     counted: set[int] = set()

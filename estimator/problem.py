@@ -74,7 +74,8 @@ class Grid:
     dt: float
     n_steps: int
 
-    def time_ns(self, k: np.ndarray) -> np.ndarray:
+    def time_ns(self, k: np.ndarray | int) -> np.ndarray:
+        """Step times [ns since the epoch] of step indices ``k``."""
         return self.t0_ns + np.round(np.asarray(k) * self.dt * 1e9).astype(np.int64)
 
 

@@ -14,6 +14,7 @@ from collections.abc import Iterator
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from model import measurement as meas
 from model.plant import N_STATE
 
 from . import _kernels as K
@@ -73,9 +74,9 @@ class FilterpyEngine(Engine):
                 if b > a:
                     A, B, G, f0_k = K.model_jacobians(x_p, prob.theta_p[i], self.pv,
                                                       prob.s_f[i], prob.u_k[i])
-                    Hx = K._meas.h_x_jacobian(prob.theta_p[i])
-                    D_y, D_u = K._meas.h_eps_jacobians(prob.theta_p[i], self.pv, prob.s_f[i])
-                    C, q, dq = K._meas.accel_map(x_p, prob.theta_p[i], self.pv)
+                    Hx = meas.h_x_jacobian(prob.theta_p[i])
+                    D_y, D_u = meas.h_eps_jacobians(prob.theta_p[i], self.pv, prob.s_f[i])
+                    C, q, dq = meas.accel_map(x_p, prob.theta_p[i], self.pv)
                 groups = prob.obs_group[a:b]
                 for g in np.unique(groups):
                     sel = np.arange(a, b)[groups == g]

@@ -92,13 +92,13 @@ def observability_rank(
     candidates = rows.T
     for _ in range(n + 1):
         new: list[np.ndarray] = []
-        for v in candidates.T:
-            v = v / max(np.linalg.norm(v), 1e-300)
+        for cand in candidates.T:
+            v = cand / max(np.linalg.norm(cand), 1e-300)
             for _ in range(2):  # re-orthogonalise once (classical Gram-Schmidt twice)
-                v = v - basis @ (basis.T @ v)
+                v -= basis @ (basis.T @ v)
                 if new:
                     Nb = np.column_stack(new)
-                    v = v - Nb @ (Nb.T @ v)
+                    v -= Nb @ (Nb.T @ v)
             norm = np.linalg.norm(v)
             if norm > rtol:
                 new.append(v / norm)

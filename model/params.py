@@ -429,7 +429,8 @@ def _build(cls: type[T], table: Any, section: str, path: str, text: str) -> T:
     where = f"{path}"
     if not isinstance(table, dict):
         line = _line_of(text, section, None)
-        raise ParamsError(f"{where}: [{section}] must be a table" + (f" (line {line})" if line else ""))
+        at = f" (line {line})" if line else ""
+        raise ParamsError(f"{where}: [{section}] must be a table{at}")
     names = [f.name for f in fields(cls)]  # type: ignore[arg-type]
     missing = [n for n in names if n not in table]
     if missing:

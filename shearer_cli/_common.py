@@ -36,7 +36,7 @@ def debug_enabled() -> bool:
 
 
 @contextmanager
-def progress(description: str, total: float, *, quiet: bool, unit: str = "s") -> Iterator[ProgressFn]:
+def progress(description: str, total: float, *, quiet: bool) -> Iterator[ProgressFn]:
     """A rich progress bar on a terminal (stderr), nothing when quiet or not a TTY.
 
     Yields ``update(done, total)``; the bar shows the elapsed and remaining time.
@@ -105,7 +105,7 @@ def library_errors() -> Iterator[None]:
         if debug_enabled():
             raise
         fail(f"{err.filename or err}: permission denied", ExitCode.USAGE)
-    except Exception as err:  # noqa: BLE001 - mapped below, re-raised when unknown
+    except Exception as err:  # mapped below, re-raised when unknown
         code = exit_code_for(err)
         if code is None or debug_enabled():
             raise

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -13,7 +13,7 @@ from .errors import ExitCode
 from .main import app
 
 
-class Design(str, Enum):
+class Design(StrEnum):
     step = "step"
     offset_sine = "offset-sine"
     harmonic7 = "harmonic7"
@@ -21,7 +21,7 @@ class Design(str, Enum):
     harmonic7_odd = "harmonic7-odd"
 
 
-class EngineName(str, Enum):
+class EngineName(StrEnum):
     numba = "numba"
     filterpy = "filterpy"
 

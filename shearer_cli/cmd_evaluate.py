@@ -63,5 +63,6 @@ def evaluate(
         f"{m / 1e3:>6.1f}{units[f]:>3}" for f, m in zip(FORCE_NAMES, mean, strict=True)))
     for s in scores:
         label = f"{s.design} ({s.variant})"
-        typer.echo(f"{label[:26]:26}{'mean %':>8}" + "".join(f"{v:>9.2f}" for v in s.mean_error_pct))
+        row = "".join(f"{v:>9.2f}" for v in s.mean_error_pct)
+        typer.echo(f"{label[:26]:26}{'mean %':>8}{row}")
         typer.echo(f"{'':26}{'RMSE %':>8}" + "".join(f"{v:>9.2f}" for v in s.rmse_pct))

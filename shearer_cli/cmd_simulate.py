@@ -38,7 +38,7 @@ _HELP = (
 
 
 @app.command("simulate", help=_HELP)
-def simulate_cmd(  # noqa: PLR0917 (one parameter per option, as typer wants)
+def simulate_cmd(
     scenario: Annotated[
         str, typer.Option("--scenario", metavar="NAME",
                           help=f"Scenario to simulate: {', '.join(SCENARIOS)} (see above).")

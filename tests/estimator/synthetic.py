@@ -39,7 +39,7 @@ def generate(params: ShearerParams, duration_s: float, seed: int,
     rng = np.random.default_rng(seed)
     pv = params.plant_vector()
     dt = 1e-3
-    n = int(round(duration_s / dt))
+    n = round(duration_s / dt)
     theta_p = np.array([0.01, 0.38, -0.15])
     s_f = 1.0
     gains = params.strain.as_array() if strain_gains is None else strain_gains

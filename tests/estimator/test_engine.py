@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -36,7 +37,7 @@ def truth_on_grid(truth: dict, grid: Grid) -> np.ndarray:
 def chunks(span, grid, params, sizes=(200, 250)):  # type: ignore[no-untyped-def]
     bounds = [0, sizes[0], sizes[0] + sizes[1], grid.n_steps]
     return [build_problem(span, grid, a, b, stiction_speed=params.skids.stiction_speed)
-            for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+            for a, b in itertools.pairwise(bounds)]
 
 
 def test_engine_matches_filterpy_step_for_step(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
@@ -106,7 +107,8 @@ def test_covariance_stays_symmetric_positive_definite(params: ShearerParams, syn
     assert np.linalg.eigvalsh(P).min() > 0
 
 
-def test_problem_assigns_samples_to_nearest_step_and_drops_nan(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
+def test_problem_assigns_samples_to_nearest_step_and_drops_nan(  # type: ignore[no-untyped-def]
+        params: ShearerParams, synthetic) -> None:
     span, _, grid = synthetic
     strain = dict(span["/strain"])
     z = strain["chassis_microstrain"].copy()
