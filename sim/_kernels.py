@@ -287,7 +287,7 @@ def arm_command(z: np.ndarray, pv: np.ndarray, cv: np.ndarray, face: np.ndarray,
 
 
 @kernel
-def cut_drum(d: int, X_c: float, Y_c: float, theta_d: float, t: float, leading: bool,  # noqa: PLR0917
+def cut_drum(d: int, X_c: float, Y_c: float, theta_d: float, t: float, leading: bool,
              cv: np.ndarray, face: np.ndarray, ps: np.ndarray, lac_cos: np.ndarray,
              lac_sin: np.ndarray, lac_line: np.ndarray, line_w: np.ndarray,
              line_a0: np.ndarray, lost_time: np.ndarray, pk: np.ndarray,
@@ -422,7 +422,7 @@ def cut_drum(d: int, X_c: float, Y_c: float, theta_d: float, t: float, leading: 
 
 
 @kernel
-def derivative(z: np.ndarray, pv: np.ndarray, cv: np.ndarray, face: np.ndarray,  # noqa: PLR0917
+def derivative(z: np.ndarray, pv: np.ndarray, cv: np.ndarray, face: np.ndarray,
                cut: np.ndarray, v_cmd: float, on_l: float, on_r: float, bias: float,
                bcmd_l: float, bcmd_r: float, dz: np.ndarray, yf: np.ndarray,
                u: np.ndarray) -> float:
@@ -532,7 +532,7 @@ def derivative(z: np.ndarray, pv: np.ndarray, cv: np.ndarray, face: np.ndarray, 
 
 
 @kernel
-def integrate_block(z: np.ndarray, n0: int, n_steps: int, pv: np.ndarray, cv: np.ndarray,  # noqa: PLR0917
+def integrate_block(z: np.ndarray, n0: int, n_steps: int, pv: np.ndarray, cv: np.ndarray,
                     face: np.ndarray, ps: np.ndarray, lac_cos: np.ndarray,
                     lac_sin: np.ndarray, lac_line: np.ndarray, line_w: np.ndarray,
                     line_a0: np.ndarray, lost_time: np.ndarray, pk: np.ndarray,
