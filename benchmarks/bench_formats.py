@@ -15,6 +15,7 @@ Run from the repository root::
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -75,14 +76,20 @@ CHANNELS = [
 
 
 def best_of(repeat: int, fn: object) -> float:
-    """Shortest wall time of ``repeat`` calls [s]."""
+    """Shortest wall time of ``repeat`` calls [s] (CPU time of that call in ``CPU``)."""
     assert callable(fn)
-    times = []
+    best = (float("inf"), 0.0)
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        best = min(best, (wall, cpu))
+    CPU.append(best[1])
+    return best[0]
+
+
+#: CPU seconds (all threads) of the last best_of() calls.
+CPU: list[float] = []
 
 
 def write_log(path: Path, n_total: int, *, block: int) -> tuple[float, float]:
@@ -133,11 +140,12 @@ def main() -> None:
         n = sum(info.message_count for info in reader.channels.values())
         n_ten = reader.channels["/truth/forces"].message_count
         size_mb = path.stat().st_size / 1e6
+        print(f"load average before reading: {os.getloadavg()[0]:.2f} (2 cores)")
         print(f"log: {n} messages on {len(CHANNELS)} channels, {size_mb:.1f} MB")
         print(f"write_columns (all channels, incl. close): {n / write_s / 1e6:6.2f} M msg/s")
         print(
             f"write_columns (TruthForces, 10 floats)   : {n_ten / ten_s / 1e6:6.2f} M msg/s"
-            " (encoding + chunking; compression overlaps on a worker thread)"
+            " (encoding + chunking; compression overlaps on worker threads)"
         )
 
         topics = list(reader.channels)
@@ -156,8 +164,12 @@ def main() -> None:
             "fast read_columns() all fields": n / fast_s,
             "fast read_columns() two fields": n / fast_some_s,
         }
+        cpu = dict(zip(rate, CPU[-4:], strict=True))
         for name, r in rate.items():
-            print(f"{name:34s}: {r / 1e6:7.3f} M msg/s  ({1e6 / r:7.3f} us/msg)")
+            print(
+                f"{name:34s}: {r / 1e6:7.3f} M msg/s  ({1e6 / r:7.3f} us/msg wall,"
+                f" {cpu[name] / n * 1e6:7.3f} us/msg CPU)"
+            )
         fast = rate["fast read_columns() all fields"]
         print(f"fast path / generic messages()    : {fast / rate['generic messages()']:5.1f} x")
         ratio = fast / rate["generic read_columns(fast=False)"]
