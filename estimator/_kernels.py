@@ -271,6 +271,38 @@ def chol_lower(S: np.ndarray) -> np.ndarray:
 
 
 @_jit
+def cholesky_ok(S: np.ndarray, L: np.ndarray) -> bool:
+    """Cholesky factor of a small SPD matrix into ``L``; False when ``S`` is not PD."""
+    m = S.shape[0]
+    L[:, :] = 0.0
+    for j in range(m):
+        acc = S[j, j]
+        for t in range(j):
+            acc -= L[j, t] * L[j, t]
+        if not acc > 0.0:
+            return False
+        L[j, j] = np.sqrt(acc)
+        for i in range(j + 1, m):
+            acc = S[i, j]
+            for t in range(j):
+                acc -= L[i, t] * L[j, t]
+            L[i, j] = acc / L[j, j]
+    return True
+
+
+@_jit
+def repair_covariance(P: np.ndarray) -> None:
+    """Make a damaged covariance usable: symmetric, with its negative eigenvalues raised."""
+    n = P.shape[0]
+    Ps = 0.5 * (P + P.T)
+    w, V = np.linalg.eigh(Ps)
+    floor = 1e-9 * max(w.max(), 1e-12)
+    for i in range(n):
+        w[i] = max(w[i], floor)
+    P[:, :] = (V * w) @ V.T
+
+
+@_jit
 def solve_lower(L: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``L^-1 B`` for lower-triangular ``L`` (m, m) and ``B`` (m, k), by forward
     substitution (explicit loops: no temporaries)."""
@@ -508,12 +540,16 @@ def run_filter(
             # --- outlier gating per channel group on the normalised innovation
             keep = np.ones(m, dtype=np.bool_)
             n_keep = m
+            damaged = False
             for gi in range(n_groups):
                 a = grp_start[gi]
                 b = a + grp_len[gi]
                 Sg = S[a:b, a:b].copy()
                 vg = z[a:b].copy()
-                Lg = np.linalg.cholesky(Sg)
+                Lg = np.zeros((b - a, b - a))
+                if not cholesky_ok(Sg, Lg):
+                    damaged = True
+                    break
                 eg = solve_lower(Lg, vg.reshape(b - a, 1))
                 nis_g = 0.0
                 for r in range(b - a):
@@ -529,7 +565,7 @@ def run_filter(
                     out_gated[k] |= 1 << gid
                 else:
                     gate_run[gid] = 0
-            if n_keep > 0:
+            if n_keep > 0 and not damaged:
                 if n_keep < m:
                     idx = np.nonzero(keep)[0]
                     S = S[idx][:, idx].copy()
@@ -540,13 +576,26 @@ def run_filter(
                     zz = z[:m].copy()
                     Hk = Hm.copy()
                 m_used = n_keep
-                L = np.linalg.cholesky(S)
+                L = np.zeros((m_used, m_used))
+                damaged = not cholesky_ok(S, L)
+            if damaged:
+                # S not positive definite: rounding has made P indefinite. Repair it
+                # (symmetric, eigenvalues floored) and take no update this step.
+                repair_covariance(P)
+                out_gated[k] |= 1 << 30
+                m_used = 0
+            elif m_used > 0:
                 Linv = solve_lower(L, np.eye(m_used))          # (m, m), cheap: m is small
                 e = Linv @ zz
                 WT = Linv @ PHt.T.copy()                        # (m, n) = L^-1 H P
                 W = WT.T.copy()                                 # (n, m)
                 xs += W @ e
                 P -= W @ WT
+                for r in range(n):      # keep P symmetric to rounding
+                    for c in range(r):
+                        v = 0.5 * (P[r, c] + P[c, r])
+                        P[r, c] = v
+                        P[c, r] = v
                 out_nis[k] = e @ e
                 if store:
                     j = k - k0
@@ -556,6 +605,9 @@ def run_filter(
         if store:
             st_m[k - k0] = m_used
         out_m[k] = m_used
+        if not (np.isfinite(xs).all() and np.isfinite(P[0, 0])):
+            out_m[k] = -1          # diverged: the engine raises DivergedError
+            return
         # --- outputs: forces and 1-sigma at the step time
         compact_rows(drum_theta[k], drum_omega[k], 0.0, force_of, order_of, kind_of,
                      drum_of, hf, jf)

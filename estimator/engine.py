@@ -173,6 +173,15 @@ class Engine:
             st["x"], st["P"], st["top"], st["W"], st["Hw"], st["e"], st["m"], st["hf"],
         )
 
+        bad = np.nonzero(out.rows[i0:i1] < 0)[0]
+        if bad.size:
+            from .errors import DivergedError
+
+            t = (a + int(bad[0])) * self.grid.dt
+            raise DivergedError(
+                f"the estimator diverged {t:.1f} s into the log (state no longer finite); "
+                "the shaping-filter design does not fit these forces: try --design harmonic7")
+
     def _new_output(self, prob: Problem) -> ChunkOutput:
         N = prob.n
         return ChunkOutput(prob.k0, prob.k1, np.zeros((N, 8)), np.zeros((N, 8)),

@@ -12,7 +12,7 @@ import numpy as np
 from model.params import ShearerParams
 from model.plant import FORCE_NAMES
 
-__all__ = ["DEFAULT_TUNING", "EkfNoise", "kind_sd"]
+__all__ = ["DEFAULT_TUNING", "TUNING", "EkfNoise", "kind_sd", "tuning_for"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,12 +59,21 @@ class EkfNoise:
             raise ValueError("EkfNoise.gate_probability must lie in (0, 0.5)")
 
 
-#: Tuned once on the `plain-coal` scenario with seed 1 (never on evaluation seeds):
-#: densities of the order of the force changes per second seen in steady cutting.
 DEFAULT_TUNING = EkfNoise(
     step_density=(2.0e3, 2.0e3, 1.0e3, 1.0e3, 1.0e3, 1.0e3, 1.0e3, 1.0e3),
     harmonic_density=(1.0e3, 1.0e3, 5.0e2, 5.0e2, 5.0e2, 5.0e2, 5.0e2, 5.0e2),
 )
+
+#: Per design, tuned once with ``benchmarks/tune_noise.py`` on `plain-coal` seed 1 (never
+#: on an evaluation seed). A design whose internal model misses part of the forces needs
+#: random walks fast enough to follow that part: the step design's steps must follow the
+#: drum harmonics.
+TUNING: dict[str, EkfNoise] = {}
+
+
+def tuning_for(design: str) -> EkfNoise:
+    """The tuned process noise of a design (DEFAULT_TUNING where none was tuned)."""
+    return TUNING.get(design, DEFAULT_TUNING)
 
 
 def kind_sd(params: ShearerParams) -> np.ndarray:

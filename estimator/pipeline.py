@@ -30,7 +30,7 @@ from model.shaping import get_design
 
 from .engine import ChunkOutput, Engine
 from .errors import InputDataError, MissingChannelError, NotAShearerLogError
-from .noise import DEFAULT_TUNING, EkfNoise
+from .noise import EkfNoise, tuning_for
 from .problem import GROUPS, INPUT_FIELDS, Grid, build_problem
 
 __all__ = ["EngineRun", "EstimateOptions", "EstimateResult", "estimate_log", "read_span",
@@ -55,7 +55,7 @@ class EstimateOptions:
     chunk_s: float = 60.0
     strain_gains: tuple[float, float, float] | None = None
     calibration_source: str = "nominal"
-    noise: EkfNoise = DEFAULT_TUNING
+    noise: EkfNoise | None = None          # None: the design's tuned noise
     #: measurement kinds (MEASUREMENT_NAMES) to leave out, e.g. the arm strains while
     #: calibrating their gains
     exclude: tuple[str, ...] = ()
@@ -229,13 +229,14 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
         return prob
 
     design = get_design(options.design)
+    noise = options.noise if options.noise is not None else tuning_for(options.design)
     if options.engine == "filterpy":
         from .reference import FilterpyEngine
 
-        engine: Engine = FilterpyEngine(params, design, options.noise, grid, gains,
+        engine: Engine = FilterpyEngine(params, design, noise, grid, gains,
                                         exclude=options.exclude)
     else:
-        engine = Engine(params, design, options.noise, grid, gains, exclude=options.exclude)
+        engine = Engine(params, design, noise, grid, gains, exclude=options.exclude)
     filtered: list[ChunkOutput | None] = [None] * n_chunks
     smoothed: list[ChunkOutput | None] = [None] * n_chunks
     if options.smoother:
