@@ -91,7 +91,8 @@ def test_metadata_and_events_of_the_demo(demo_log: Path, sim_params: ShearerPara
     decoded, metadata, _ = read_all(demo_log, topics=["/truth/events"])
     params = metadata["shearer.params"]
     assert json.loads(params["content"]) == sim_params.to_dict()
-    assert params["format_version"] == "1" and params["digest"] == sim_params.digest
+    assert params["format_version"] == str(sim_params.format_version)
+    assert params["digest"] == sim_params.digest
     scenario = metadata["shearer.scenario"]
     assert scenario["name"] == "demo" and scenario["seed"] == str(SEED)
     assert scenario["start_time"] == "2026-01-05T06:00:00Z"
