@@ -35,7 +35,7 @@ CHANNELS = [
         "shearer_msgs/msg/TruthForces",
         0.4,
         5_000_000,
-        ["F_nl", "F_nr", "F_xl", "F_xr", "F_yl", "F_yr", "T_cl", "T_cr", "F_fl", "F_fr"],
+        ["f_nl", "f_nr", "f_xl", "f_xr", "f_yl", "f_yr", "t_cl", "t_cr", "f_fl", "f_fr"],
     ),
     (
         "/imu/arm_left",

@@ -71,12 +71,13 @@ def steady_mask(reader: LogReader, t_ns: np.ndarray) -> np.ndarray:
 
 def _truth(reader: LogReader, t_ns: np.ndarray) -> np.ndarray:
     try:
-        cols = reader.read_columns("/truth/forces", list(FORCE_NAMES))
+        cols = reader.read_columns("/truth/forces", [f.lower() for f in FORCE_NAMES])
     except ChannelNotFoundError as err:
         raise InputDataError(f"{reader.path}: no /truth/forces: evaluation needs a "
                              "simulated log with ground truth") from err
     tt = np.asarray(cols.log_time_ns)
-    return np.column_stack([np.interp(t_ns, tt, np.asarray(cols[f])) for f in FORCE_NAMES])
+    return np.column_stack([np.interp(t_ns, tt, np.asarray(cols[f.lower()]))
+                            for f in FORCE_NAMES])
 
 
 def _score(run: EngineRun, variant: str, truth: np.ndarray, mask: np.ndarray, design: str,

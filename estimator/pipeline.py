@@ -322,8 +322,10 @@ def _write(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path, mcap_
                 cols["gated"] = out.gated.astype(np.int32)
                 cols["gap"] = gap
                 pw.write_table(pa.table(cols, schema=schema))
-                mcols = {f: out.forces[:, j] for j, f in enumerate(FORCE_NAMES)}
-                mcols.update({f"sigma_{f}": out.sigma[:, j] for j, f in enumerate(FORCE_NAMES)})
+                # ROS 2 field names are lower case: f_nl is F_nl (formats/msg/ForceEstimate)
+                mcols = {f.lower(): out.forces[:, j] for j, f in enumerate(FORCE_NAMES)}
+                mcols.update({f"sigma_{f.lower()}": out.sigma[:, j]
+                              for j, f in enumerate(FORCE_NAMES)})
                 mcols["nis"] = out.nis
                 mcols["gap"] = gap.astype(np.uint8)
                 mw.write_columns(ch, t, mcols)

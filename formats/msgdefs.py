@@ -12,9 +12,10 @@ int64 uint64 float32 float64 string wstring``, strings optionally bounded as
 package), optionally followed by ``[N]`` (fixed array), ``[]`` (sequence) or ``[<=N]``
 (bounded sequence).
 
-Field names are accepted in the relaxed ROS 1 form ``[A-Za-z][A-Za-z0-9_]*`` because
-``shearer_msgs`` uses the paper's symbols (``F_nl``, ``T_cl``); ``rosidl`` itself only
-allows lower case (see :func:`strict_name_violations`).
+Field names are accepted in the relaxed ROS 1 form ``[A-Za-z][A-Za-z0-9_]*`` so that
+foreign logs still read; ``rosidl`` (and Foxglove's parser) only allow lower case, which
+every ``shearer_msgs`` type follows (``f_nl`` is the paper's ``F_nl``; see
+:func:`strict_name_violations`).
 
 A schema (the MCAP ``ros2msg`` schema data) is the root definition followed by every
 dependency, each introduced by a line of 80 ``=`` and a ``MSG: pkg/Type`` line,

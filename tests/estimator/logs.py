@@ -28,7 +28,7 @@ def write_log(path: Path, span: dict, *, skip: tuple[str, ...] = (),
             w.write_columns(ch, np.asarray(cols["log_time_ns"]), data)
         if truth is not None:
             ch = w.add_channel("/truth/forces", "shearer_msgs/msg/TruthForces", frame_id="truth")
-            names = ("F_nl", "F_nr", "F_xl", "F_xr", "F_yl", "F_yr", "T_cl", "T_cr")
+            names = ("f_nl", "f_nr", "f_xl", "f_xr", "f_yl", "f_yr", "t_cl", "t_cr")
             step = slice(None, None, 5)
             w.write_columns(ch, truth["t_ns"][step],
                             {n: truth["y_f"][step, j] for j, n in enumerate(names)})

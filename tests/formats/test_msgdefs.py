@@ -171,12 +171,6 @@ def test_imu_columns() -> None:
     ]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="TruthForces/ForceEstimate use the paper's symbols (F_nl, T_cl, sigma_F_nl) as field"
-    " names; rosidl and mcap_ros2 only accept [a-z][a-z0-9_]*. Kept as specified; renaming"
-    " is the lead's call. This test starts passing (and then fails as XPASS) once renamed.",
-)
 def test_field_names_are_valid_ros2_names() -> None:
     reg = default_registry()
     bad = {name: strict_name_violations(reg.get(name)) for name in reg.names()}

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +12,6 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.records import MessageIndex
 from mcap.stream_reader import StreamReader
-from mcap_ros2._vendor.rosidl_adapter import parser as rosidl_parser
 from mcap_ros2.decoder import DecoderFactory
 
 from formats import Columns, LogReader, LogWriter
@@ -141,15 +139,6 @@ def test_fast_path_is_taken_for_fixed_layouts(
     assert LogReader(path).read_columns("/cutter").num_rows == 120
 
 
-@pytest.fixture
-def relaxed_rosidl_names(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Let mcap_ros2's rosidl parser accept F_nl-style field names (see test_msgdefs)."""
-    monkeypatch.setattr(
-        rosidl_parser, "VALID_FIELD_NAME_PATTERN", re.compile("^[A-Za-z][A-Za-z0-9_]*$")
-    )
-
-
-@pytest.mark.usefixtures("relaxed_rosidl_names")
 @pytest.mark.parametrize("msgtype", ALL_TYPES)
 @settings(max_examples=8, deadline=None)
 @given(data=st.data())

@@ -16,9 +16,6 @@ from tests.sim.conftest import SEED, with_changes
 
 EPOCH_NS = 1_767_592_800_000_000_000  # 2026-01-05T06:00:00Z
 
-#: Message types whose definitions the independent ROS 2 parser rejects (upper-case
-#: field names such as F_nl are not valid ROS 2 field names; formats/msg is not ours).
-_BAD_FIELD_NAMES = {"shearer_msgs/msg/TruthForces"}
 
 
 def read_all(path: Path, topics: list[str] | None = None,
@@ -38,9 +35,6 @@ def read_all(path: Path, topics: list[str] | None = None,
         reader = make_reader(f)
         for schema, channel, message in reader.iter_messages(topics=topics):
             assert schema is not None
-            if schema.name in _BAD_FIELD_NAMES:
-                skipped.add(channel.topic)
-                continue
             if channel.id not in decoders:
                 decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
                 encoders[channel.id] = serialize_dynamic(schema.name, schema.data.decode())
@@ -74,7 +68,7 @@ def test_every_message_decodes_with_an_independent_ros2_decoder(short_log: Path)
              "/haulage": 100, "/cutter": 100, "/hydraulics": 100, "/inclinometer": 20}
     for topic, rate in rates.items():
         assert len(decoded[topic]) == 20 * rate, topic
-    assert skipped <= {"/truth/forces"}
+    assert not skipped
     imu = decoded["/imu/chassis_left"][10][1]
     assert imu.orientation_covariance[0] == -1.0
     assert imu.linear_acceleration.y == pytest.approx(9.81, abs=0.1)   # specific force
@@ -139,9 +133,6 @@ def test_same_seed_same_bytes_different_seed_different_noise(
     assert not list(tmp_path.glob(".*"))   # no temporary files left behind
 
 
-@pytest.mark.xfail(reason="formats/msg/TruthForces.msg names fields F_nl, T_cl, ...: ROS 2 "
-                   "field names must match [a-z][a-z0-9_]*, so rosidl parsers reject the "
-                   "schema (reported to the formats owner)", strict=False)
 def test_truth_forces_decode_with_an_independent_ros2_decoder(short_log: Path) -> None:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
