@@ -19,16 +19,20 @@ r"""Named scenarios: deterministic for a seed, built from the machine parameters
     picks as a Poisson process (``[faults].lost_pick_rate`` per drum per shift) and slow
     pick wear (``r_n`` rising with the cutting energy).
 
-``calibration`` (default 255 s)
-    The manoeuvres of the strain-gauge calibration. (1) Flitting at 0.3 m/s with the
-    drums off and stopped (no cutting loads) while the haulage drives' load-share bias
-    steps through 0, +40, 0, -40, +80, -80, 0 kN (one drive +dF, the other -dF, 12 s each,
-    same total force): the chassis strain then changes by exactly the change in
-    ``F_hr - F_hl`` (Eq. 24), which fixes ``K_eps_c``. (2) The machine stops, the drums
-    spin up, and it moves off at half speed into the coal ahead of both drums and then
-    cuts steadily at 6 m/min for 90 s, so the arm strains fix ``K_eps_l`` and
-    ``K_eps_r``. The machine's true gains differ from nominal (drawn from the seed, up to
-    +-15 %).
+``calibration`` (default 360 s)
+    The manoeuvres of the strain-gauge calibration (docs/calibration.md). (1) Flitting at
+    0.3 m/s with the drums off and stopped (no cutting loads) while the haulage drives'
+    load-share bias steps through 0, +40, 0, -40, +80, -80, 0 kN (one drive +dF, the
+    other -dF, 12 s each, same total force): the chassis strain then changes by exactly
+    the change in ``F_hr - F_hl`` (Eq. 24), which fixes ``K_eps_c``. (2) The machine
+    stops, the drums spin up, the arms re-range for cutting towards -x (left drum
+    leading), and it sumps at half speed into the coal ahead and cuts at 6 m/min for
+    about 55 s; (3) it stops, re-ranges for +x (right drum leading) and sumps and cuts
+    again, ending with 60 s of steady cutting at 6 m/min. Each arm thus trails (at the
+    floor, where its axial load is large) in one of the two cuts, so the arm strains
+    fix ``K_eps_l`` and ``K_eps_r``; the leading arm, ranged up at the roof, carries
+    almost no axial load. The machine's true gains differ from nominal (drawn from the
+    seed, up to +-15 %).
 
 ``demo`` (default 180 s)
     Start-up as in ``plain-coal``, steady cutting, then a lost pick on the leading (right)
@@ -129,7 +133,7 @@ class Scenario:
 _DEFAULTS: dict[str, float] = {
     "plain-coal": 120.0,
     "shift": 0.0,        # [shift].duration
-    "calibration": 255.0,
+    "calibration": 360.0,
     "demo": 180.0,
 }
 
@@ -140,6 +144,8 @@ SCENARIOS: tuple[str, ...] = tuple(_DEFAULTS)
 _DRUMS_ON_S = 1.0
 _HAUL_ON_S = 4.0
 _FRONT_GAP_M = 0.25
+# Time to re-range both arms for the other direction at [hydraulics].ram_rate [s].
+_RERANGE_S = 30.0
 
 
 def default_duration(name: str, params: ShearerParams) -> float:
@@ -218,16 +224,29 @@ def _calibration(params: ShearerParams, duration: float, seed: int) -> Scenario:
     t_stop = t_bias0 + len(levels_kn) * hold
     cmds.append(Command(t_stop, 0.0, False, False))
     cmds.append(Command(t_stop + 6.0, 0.0, True, True))
-    t_go = t_stop + 16.0
-    cmds.append(Command(t_go, h.cut_speed * h.sump_speed_ratio, True, True))
-    cmds.append(Command(t_go + 45.0, h.cut_speed, True, True))
+    v_sump, v_cut = h.cut_speed * h.sump_speed_ratio, h.cut_speed
+    # Each cut: the machine stands while the arms re-range for the new direction
+    # (``_RERANGE_S``), sumps at half speed, then cuts at full speed.
+    t_rev = t_stop + 16.0            # stopped: pass towards -x, left drum leading
+    t_go = t_rev + _RERANGE_S
+    cmds.append(Command(t_go, -v_sump, True, True))
+    cmds.append(Command(t_go + 25.0, -v_cut, True, True))
+    t_fwd_stop = t_go + 80.0
+    cmds.append(Command(t_fwd_stop, 0.0, True, True))
+    t_fwd = t_fwd_stop + 10.0        # stopped: pass towards +x, right drum leading
+    t_go = t_fwd + _RERANGE_S
+    cmds.append(Command(t_go, v_sump, True, True))
+    cmds.append(Command(t_go + 25.0, v_cut, True, True))
     commands = tuple(cmds)
-    # The coal front lies just ahead of where the flitting ends: the machine stops short
-    # of it, so the front gap is known at the pass start only through the travel.
-    travel = _travel(commands, params.drives.haulage_accel, t_go)
-    passes = (PassSpec(0.0, 1.0, front_gap_m=travel + _FRONT_GAP_M),)
+    # Flitting ends short of the coal front; each cut's front lies just ahead of both
+    # drums when its pass starts (the machine stands there).
+    travel = _travel(commands, params.drives.haulage_accel, t_rev)
+    passes = (PassSpec(0.0, 1.0, front_gap_m=travel + _FRONT_GAP_M),
+              PassSpec(t_rev, -1.0, front_gap_m=_FRONT_GAP_M),
+              PassSpec(t_fwd, 1.0, front_gap_m=_FRONT_GAP_M))
     return Scenario("calibration", duration, seed, 40.0, commands, passes, bands=(),
-                    description="flitting with load-share bias steps, then steady cutting")
+                    description="flitting with load-share bias steps, then a cut in each "
+                    "direction", turnarounds=(t_rev, t_fwd))
 
 
 def _shift(params: ShearerParams, duration: float, seed: int) -> Scenario:
