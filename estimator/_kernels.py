@@ -654,9 +654,6 @@ def run_backward(
     """
     n = lam.shape[0]
     n_f = n - N_P
-    force_start = np.zeros(9, dtype=np.int64)
-    for s in range(n_f):
-        force_start[force_of[s] + 1] = s + 1
     for j in range(n_steps - 1, -1, -1):
         m = st_m[j]
         if m > 0:
@@ -664,10 +661,15 @@ def run_backward(
             W = st_W[j, :, :m].copy()
             e = st_e[j, :m].copy()
             lam_t = Hw.T @ e + lam - Hw.T @ (W.T @ lam)
-            LW = Lam @ W                        # (n, m)
-            WLW = W.T @ LW                      # (m, m)
-            X = Hw.T @ LW.T                     # (n, n) = Hw^T W^T Lam
-            Lam_t = Hw.T @ Hw + Lam - X - X.T + Hw.T @ (WLW @ Hw)
+            # Lam~ = Lam + Hw^T Hw - Hw^T V^T - V Hw + Hw^T (W^T Lam W) Hw,  V = Lam W,
+            #      = Lam + Hw^T Z - V Hw  with  Z = (I + W^T Lam W) Hw - V^T
+            # (two n^2 m products instead of four)
+            V = Lam @ W                          # (n, m)
+            WLW = W.T @ V                        # (m, m)
+            for r in range(m):
+                WLW[r, r] += 1.0
+            Z = WLW @ Hw - V.T.copy()            # (m, n)
+            Lam_t = Lam + Hw.T @ Z - V @ Hw
         else:
             lam_t = lam.copy()
             Lam_t = Lam.copy()
@@ -679,15 +681,17 @@ def run_backward(
         for s in range(n_f):
             y[force_of[s]] += hf[s] * xs_s[N_P + s] * d[N_P + s]
         out_y[k0 + j] = y
-        # sigma^2 = h P h - (P h)^T Lam_t (P h), h the force's output row (scaled)
+        # sigma^2 = h P h - (P h)^T Lam_t (P h), h the force's output row (scaled);
+        # all eight at once: Hout (n, 8) holds the rows
+        Hout = np.zeros((n, 8))
+        for s in range(n_f):
+            Hout[N_P + s, force_of[s]] = hf[s] * d[N_P + s]
+        Ph = P @ Hout                            # (n, 8)
+        LPh = Lam_t @ Ph                         # (n, 8)
         for jf_ in range(8):
-            a = force_start[jf_]
-            b = force_start[jf_ + 1]
-            hb = np.empty(b - a)
-            for s in range(a, b):
-                hb[s - a] = hf[s] * d[N_P + s]
-            Ph = np.ascontiguousarray(P[:, N_P + a:N_P + b]) @ hb
-            var = Ph[N_P + a:N_P + b] @ hb - Ph @ (Lam_t @ Ph)
+            var = 0.0
+            for r in range(n):
+                var += Hout[r, jf_] * Ph[r, jf_] - Ph[r, jf_] * LPh[r, jf_]
             out_sig[k0 + j, jf_] = np.sqrt(max(var, 0.0))
         # to the posterior of the previous step: Phi = [[top], [0, I]]
         top = st_top[j]

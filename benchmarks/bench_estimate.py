@@ -1,0 +1,83 @@
+"""Benchmark `shearer estimate`: real-time factors of the filter, the smoother and the
+filterpy reference engine on the same log, plus peak memory.
+
+Usage (from the repository root)::
+
+    python benchmarks/bench_estimate.py [LOG] [--design NAME] [--reference-s 10]
+
+Without LOG it simulates plain-coal (seed 1, 120 s) into a temporary directory. Runs on
+one core: BLAS is limited to one thread, as the estimator's process does by default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+from threadpoolctl import threadpool_limits
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("log", nargs="?")
+    ap.add_argument("--design", default="harmonic7-step-normal")
+    ap.add_argument("--reference-s", type=float, default=10.0,
+                    help="seconds of log for the (slow) filterpy engine")
+    args = ap.parse_args()
+    from estimator.pipeline import EstimateOptions, estimate_log
+    from formats import LogReader, LogWriter
+    from model.params import load_params
+
+    params = load_params()
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(args.log) if args.log else Path(tmp) / "plain-coal.mcap"
+        if not args.log:
+            from sim import simulate
+
+            simulate("plain-coal", 120.0, 1, params, log)
+        # warm the numba caches (compilation is not what we measure)
+        estimate_log(log, Path(tmp) / "warm", params,
+                     EstimateOptions(design=args.design, smoother=True), overwrite=True)
+        with threadpool_limits(1):
+            for smoother in (False, True):
+                t = time.perf_counter()
+                r = estimate_log(log, Path(tmp) / "est", params,
+                                 EstimateOptions(design=args.design, smoother=smoother),
+                                 overwrite=True)
+                wall = time.perf_counter() - t
+                name = "smoother" if smoother else "filter  "
+                print(f"{name} {args.design}: {r.duration_s:.0f} s of log in {wall:.2f} s "
+                      f"= {r.duration_s / wall:.0f}x real time")
+            # the reference engine on a short slice of the same log
+            short = Path(tmp) / "short.mcap"
+            with LogReader(log) as reader:
+                t0 = reader.time_range[0]
+                t1 = t0 + int(args.reference_s * 1e9)
+                with LogWriter(short, overwrite=True) as w:
+                    chans = {}
+                    for topic, info in reader.channels.items():
+                        if topic.startswith("/truth"):
+                            continue
+                        chans[topic] = w.add_channel(topic, info.msgtype,
+                                                     frame_id=info.frame_id or "")
+                        cols = reader.read_columns(topic, None, t0, t1)
+                        data = {k: v for k, v in cols.data.items()
+                                if not k.startswith("header")}
+                        w.write_columns(chans[topic], cols.log_time_ns, data)
+            for engine in ("numba", "filterpy"):
+                t = time.perf_counter()
+                r = estimate_log(short, Path(tmp) / f"ref-{engine}", params,
+                                 EstimateOptions(design=args.design, smoother=False,
+                                                 engine=engine), overwrite=True)
+                wall = time.perf_counter() - t
+                print(f"engine {engine:8} (filter, {r.duration_s:.0f} s): {wall:.2f} s "
+                      f"= {r.duration_s / wall:.0f}x real time")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak resident memory {peak:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
