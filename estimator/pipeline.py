@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from threadpoolctl import threadpool_limits
 
 from formats import LogReader, LogWriter
 from formats.errors import FieldMissingError
@@ -239,7 +240,20 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
         engine = Engine(params, design, noise, grid, gains, exclude=options.exclude)
     filtered: list[ChunkOutput | None] = [None] * n_chunks
     smoothed: list[ChunkOutput | None] = [None] * n_chunks
-    if options.smoother:
+    # One BLAS thread: numpy and scipy each load their own OpenBLAS, and small matrix
+    # work interleaving the two ran many times slower with more threads.
+    with threadpool_limits(limits=1):
+        _run_chunks(engine, chunk_at, n_chunks, options.smoother, filtered, smoothed,
+                    progress)
+    gated = {GROUPS[g].topic: int(c) for g, c in enumerate(engine.gated_count) if c}
+    return EngineRun(grid, gains, [f for f in filtered if f is not None],
+                     [s for s in smoothed if s is not None], dropped, gated, reader.damage)
+
+
+def _run_chunks(engine: Engine, chunk_at: Callable[[int], Any], n_chunks: int,
+                smoother: bool, filtered: list[ChunkOutput | None],
+                smoothed: list[ChunkOutput | None], progress: ProgressFn | None) -> None:
+    if smoother:
         for c, (f, s) in zip(range(n_chunks - 1, -1, -1),
                              engine.smooth(chunk_at, n_chunks, progress), strict=True):
             filtered[c], smoothed[c] = f, s
@@ -248,9 +262,6 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
             filtered[i] = out
             if progress:
                 progress(i + 1, n_chunks)
-    gated = {GROUPS[g].topic: int(c) for g, c in enumerate(engine.gated_count) if c}
-    return EngineRun(grid, gains, [f for f in filtered if f is not None],
-                     [s for s in smoothed if s is not None], dropped, gated, reader.damage)
 
 
 def _metadata(log: Path, params: ShearerParams, options: EstimateOptions, gains, grid: Grid,  # type: ignore[no-untyped-def]
