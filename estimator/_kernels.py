@@ -291,15 +291,20 @@ def cholesky_ok(S: np.ndarray, L: np.ndarray) -> bool:
 
 
 @_jit
-def repair_covariance(P: np.ndarray) -> None:
-    """Make a damaged covariance usable: symmetric, with its negative eigenvalues raised."""
+def repair_covariance(P: np.ndarray) -> bool:
+    """Make a damaged covariance usable: symmetric, with its negative eigenvalues raised.
+
+    Returns False when ``P`` is not finite (the filter has diverged)."""
     n = P.shape[0]
+    if not np.isfinite(P).all():
+        return False
     Ps = 0.5 * (P + P.T)
     w, V = np.linalg.eigh(Ps)
     floor = 1e-9 * max(w.max(), 1e-12)
     for i in range(n):
         w[i] = max(w[i], floor)
     P[:, :] = (V * w) @ V.T
+    return True
 
 
 @_jit
@@ -541,6 +546,7 @@ def run_filter(
             keep = np.ones(m, dtype=np.bool_)
             n_keep = m
             damaged = False
+            rescale = False
             for gi in range(n_groups):
                 a = grp_start[gi]
                 b = a + grp_len[gi]
@@ -556,15 +562,32 @@ def run_filter(
                     nis_g += eg[r, 0] * eg[r, 0]
                 gid = grp_id[gi]
                 if nis_g > gate[b - a] and gate_run[gid] < max_gated:
-                    # an outlier: skip this channel's update (a run of rejections longer
-                    # than max_gated means the model, not the sample, is off: accept)
+                    # an outlier: skip this channel's update
                     keep[a:b] = False
                     n_keep -= b - a
                     gated_count[gid] += 1
                     gate_run[gid] += 1
                     out_gated[k] |= 1 << gid
+                elif nis_g > gate[b - a]:
+                    # a run of rejections longer than max_gated: the model, not the
+                    # sample, is off (a transient the shaping filters do not hold).
+                    # Take the update with the noise inflated so that its NIS sits at
+                    # the gate: the correction stays bounded (a Huber-like weight).
+                    c = np.sqrt(gate[b - a] / nis_g)
+                    for r in range(a, b):
+                        z[r] *= c
+                        for col in range(n):
+                            Hm[r, col] *= c
+                        for col in range(PHt.shape[0]):
+                            PHt[col, r] *= c
+                    rescale = True
+                    out_gated[k] |= 1 << (gid + 16)
                 else:
                     gate_run[gid] = 0
+            if rescale and not damaged:
+                S = Hm @ PHt + Ju @ Ju.T.copy() + Jf_ @ Jf_.T.copy()
+                for r in range(m):
+                    S[r, r] += 1.0
             if n_keep > 0 and not damaged:
                 if n_keep < m:
                     idx = np.nonzero(keep)[0]
@@ -581,9 +604,11 @@ def run_filter(
             if damaged:
                 # S not positive definite: rounding has made P indefinite. Repair it
                 # (symmetric, eigenvalues floored) and take no update this step.
-                repair_covariance(P)
                 out_gated[k] |= 1 << 30
                 m_used = 0
+                if not repair_covariance(P):
+                    out_m[k] = -1      # diverged: the engine raises DivergedError
+                    return
             elif m_used > 0:
                 Linv = solve_lower(L, np.eye(m_used))          # (m, m), cheap: m is small
                 e = Linv @ zz

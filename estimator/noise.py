@@ -68,7 +68,17 @@ DEFAULT_TUNING = EkfNoise(
 #: on an evaluation seed). A design whose internal model misses part of the forces needs
 #: random walks fast enough to follow that part: the step design's steps must follow the
 #: drum harmonics.
-TUNING: dict[str, EkfNoise] = {}
+TUNING: dict[str, EkfNoise] = {
+    # the steps alone must follow the drum harmonics (40 % ripple at 9.3 rad/s and up)
+    "step": EkfNoise(step_density=(1e5,) * 8, harmonic_density=(1e2,) * 8),
+    "offset-sine": EkfNoise(step_density=(3e4,) * 8, harmonic_density=(3e3,) * 8),
+    "harmonic7": EkfNoise(step_density=(1e4,) * 8, harmonic_density=(1e2,) * 8),
+    # step-only normal forces must follow the skids' share of the drum ripple
+    "harmonic7-step-normal": EkfNoise(step_density=(1e5, 1e5) + (1e4,) * 6,
+                                      harmonic_density=(1e2,) * 8),
+    "harmonic7-odd": EkfNoise(step_density=(1e5, 1e5) + (1e4,) * 6,
+                              harmonic_density=(1e2,) * 8),
+}
 
 
 def tuning_for(design: str) -> EkfNoise:
