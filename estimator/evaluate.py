@@ -28,7 +28,21 @@ from model.plant import FORCE_NAMES
 from .errors import InputDataError
 from .pipeline import EngineRun, EstimateOptions, run_engine
 
-__all__ = ["DesignScore", "evaluate_log", "steady_mask"]
+__all__ = ["DesignScore", "evaluate_log", "steady_mask", "true_strain_gains"]
+
+
+def true_strain_gains(log: Path) -> tuple[float, float, float]:
+    """The simulated machine's true gains, from the log's ``shearer.truth`` metadata."""
+    import json
+
+    with LogReader(log) as reader:
+        meta = reader.metadata.get("shearer.truth", {})
+    try:
+        g = json.loads(meta["strain_gains"])
+        return (float(g["K_eps_c"]), float(g["K_eps_l"]), float(g["K_eps_r"]))
+    except (KeyError, ValueError, TypeError) as err:
+        raise InputDataError(f"{log}: no true strain gains in the shearer.truth "
+                             "metadata (not a simulated log?)") from err
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,6 +22,9 @@ def evaluate(
     calibration: Annotated[Path | None, typer.Option(
         help="Strain-gauge calibration (TOML); nominal gains without it.",
         dir_okay=False)] = None,
+    true_gains: Annotated[bool, typer.Option(
+        "--true-gains", help="Use the simulated machine's true strain gains (from the log's "
+        "shearer.truth metadata): the paper's assumption of known gains.")] = False,
     params: Annotated[Path | None, typer.Option(
         "--params", help="Machine parameter file (TOML).", dir_okay=False)] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON on stdout.")] = False,
@@ -45,7 +48,11 @@ def evaluate(
     with library_errors():
         machine = load_params(params)
         gains = None
-        if calibration is not None:
+        if true_gains:
+            from estimator.evaluate import true_strain_gains
+
+            gains = true_strain_gains(log)
+        elif calibration is not None:
             from calibrate.calibration_file import read_calibration
 
             gains = read_calibration(calibration).gains
