@@ -113,11 +113,67 @@ def _interp(t: np.ndarray, tt: np.ndarray, vv: np.ndarray) -> np.ndarray:
     return np.interp(t, tt, vv)
 
 
-def unwrap_angle(angle: np.ndarray) -> np.ndarray:
-    """Unwrap a drum angle sampled fast enough (< pi per sample)."""
+def _first_of_equal_times(cols: Mapping[str, np.ndarray]) -> Mapping[str, np.ndarray]:
+    """The rows of a time-sorted channel without the repeats of a time (first kept)."""
+    t = np.asarray(cols["log_time_ns"])
+    if t.size < 2:
+        return cols
+    keep = np.empty(t.size, dtype=bool)
+    keep[0] = True
+    np.not_equal(t[1:], t[:-1], out=keep[1:])
+    if keep.all():
+        return cols
+    return {k: np.asarray(v)[keep] for k, v in cols.items()}
+
+
+def _used_fields() -> dict[str, tuple[str, ...]]:
+    out: dict[str, list[str]] = {}
+    for spec in GROUPS:
+        out.setdefault(spec.topic, []).extend(spec.fields)
+    for topic, fld in INPUT_FIELDS.values():
+        out.setdefault(topic, []).append(fld)
+    return {k: tuple(dict.fromkeys(v)) for k, v in out.items()}
+
+
+def _count_nonfinite(span: SensorSpan, grid: Grid, k0: int, k1: int) -> dict[str, int]:
+    """Samples of steps ``[k0, k1)`` with a NaN or infinite value in a field we use."""
+    counts: dict[str, int] = {}
+    for topic, fields in _used_fields().items():
+        cols = span.get(topic)
+        if cols is None or not all(f in cols for f in fields):
+            continue
+        t = (np.asarray(cols["log_time_ns"]) - grid.t0_ns) * 1e-9
+        ks = np.floor(t / grid.dt + 0.5).astype(np.int64)
+        inside = (ks >= k0) & (ks < k1)
+        bad = np.zeros(t.shape, dtype=bool)
+        for f in fields:
+            bad |= ~np.isfinite(np.asarray(cols[f], dtype=np.float64))
+        n = int((inside & bad).sum())
+        if n:
+            counts[topic] = n
+    return counts
+
+
+def unwrap_angle(angle: np.ndarray, t_s: np.ndarray | None = None,
+                 speed: np.ndarray | None = None) -> np.ndarray:
+    """Unwrap a drum angle [rad].
+
+    Without ``t_s`` and ``speed`` the angle must be sampled fast enough (< pi per
+    sample). With them, each increment is the one (modulo 2 pi) nearest to the mean
+    measured speed times the time between the samples, which also bridges a dropout
+    of the channel of many revolutions; at the usual rate the two agree.
+    """
     ok = np.isfinite(angle)
     out = np.full(angle.shape, np.nan)
-    out[ok] = np.unwrap(angle[ok])
+    a = angle[ok]
+    if t_s is None or speed is None or a.size < 2:
+        out[ok] = np.unwrap(a)
+        return out
+    w = speed[ok]
+    expected = 0.5 * (w[1:] + w[:-1]) * np.diff(t_s[ok])
+    expected = np.where(np.isfinite(expected), expected, 0.0)
+    turns = np.round((expected - np.diff(a)) / (2 * np.pi))
+    out[ok] = a + 2 * np.pi * np.concatenate([[0.0], np.cumsum(turns)])
     return out
 
 
@@ -127,8 +183,13 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
 
     ``span`` must hold every sample of the measurement channels with times in
     ``[t_k0 - dt/2, t_k1 - dt/2)`` and input samples around that window (for
-    interpolation). Samples with a NaN or infinite value are dropped and counted.
+    interpolation), each channel sorted by time. Values that are NaN or infinite are
+    skipped (a measurement row with one is dropped whole, an input is interpolated
+    across it); ``dropped_nan`` counts, per channel, the samples of the window with
+    any such value. Of samples with equal times only the first is used (a duplicated
+    sample; :mod:`estimator.timebase` counts them).
     """
+    span = {topic: _first_of_equal_times(cols) for topic, cols in span.items()}
     N = k1 - k0
     k = np.arange(k0, k1)
     t_rel = k * grid.dt                              # seconds since t0
@@ -139,7 +200,8 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
         tt = (cols["log_time_ns"] - grid.t0_ns) * 1e-9
         vv = np.asarray(cols[fld], dtype=np.float64)
         if name in ("theta_dl", "theta_dr"):
-            vv = unwrap_angle(vv)
+            speed = INPUT_FIELDS["omega_l" if name == "theta_dl" else "omega_r"][1]
+            vv = unwrap_angle(vv, tt, np.asarray(cols[speed], dtype=np.float64))
         return _interp(t, tt, vv)
 
     u_names = ("F_hl", "F_hr", "T_dl", "T_dr", "M_rl", "M_rr")
@@ -164,7 +226,7 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
     face_m = input_at("face_m", t_rel)
 
     groups, taus, zs, steps = [], [], [], []
-    dropped: dict[str, int] = {}
+    dropped = _count_nonfinite(span, grid, k0, k1)
     for g, spec in enumerate(GROUPS):
         cols = span.get(spec.topic)
         if cols is None:
@@ -175,9 +237,6 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
         ks = np.floor(t / grid.dt + 0.5).astype(np.int64)
         inside = (ks >= k0) & (ks < k1)
         finite = np.isfinite(z).all(axis=1)
-        bad = int((inside & ~finite).sum())
-        if bad:
-            dropped[spec.topic] = bad
         sel = inside & finite
         ks = ks[sel]
         steps.append(ks - k0)
