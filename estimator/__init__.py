@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from .engine import ChunkOutput, Engine
 from .errors import (
+    DamagedInputError,
     DivergedError,
     EstimatorError,
     InputDataError,
@@ -27,6 +28,7 @@ __all__ = [
     "DEFAULT_TUNING",
     "GROUPS",
     "ChunkOutput",
+    "DamagedInputError",
     "DivergedError",
     "EkfNoise",
     "Engine",

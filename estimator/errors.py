@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 __all__ = [
+    "DamagedInputError",
     "DivergedError",
     "EstimatorError",
     "InputDataError",
@@ -34,3 +35,8 @@ class TimeOrderError(InputDataError):
 
 class DivergedError(EstimatorError, RuntimeError):
     """The normalised innovations stayed far above their expectation."""
+
+
+class DamagedInputError(InputDataError):
+    """The log is damaged and what is readable of it does not suffice to estimate: a
+    channel lost entirely, or too little time left (the CLI exits 4, input damaged)."""

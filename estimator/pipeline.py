@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -24,15 +23,28 @@ import pyarrow.parquet as pq
 from threadpoolctl import threadpool_limits
 
 from formats import LogReader, LogWriter
-from formats.errors import FieldMissingError
+from formats.atomic import AtomicOutput
+from formats.errors import (
+    FieldMissingError,
+    FormatError,
+    UnwritableOutputError,
+    WriterUsageError,
+)
 from model.params import ShearerParams
 from model.plant import FORCE_NAMES
 from model.shaping import get_design
 
+from .consistency import Divergence, divergence_metadata, nis_divergence
 from .engine import ChunkOutput, Engine
-from .errors import InputDataError, MissingChannelError, NotAShearerLogError
+from .errors import (
+    DamagedInputError,
+    InputDataError,
+    MissingChannelError,
+    NotAShearerLogError,
+)
 from .noise import EkfNoise, tuning_for
 from .problem import GROUPS, INPUT_FIELDS, Grid, build_problem
+from .timebase import TimeAudit, TimeSpan, audit_log, mask_steps
 
 __all__ = ["EngineRun", "EstimateOptions", "EstimateResult", "estimate_log", "read_span",
            "required_topics", "run_engine"]
@@ -92,6 +104,12 @@ class EstimateResult:
     diverged_windows: int = 0
     damaged: str | None = None
     nominal_gains: bool = True
+    #: the channels' time bases (duplicates, dropouts, clock jumps; estimator.timebase)
+    times: TimeAudit | None = None
+    #: stretches where the filter was inconsistent with the log (estimator.consistency)
+    divergence: list[Divergence] = field(default_factory=list)
+    #: first and last step time [ns]
+    span_ns: tuple[int, int] = (0, 0)
 
 
 def required_topics() -> list[str]:
@@ -108,25 +126,48 @@ def _fields_by_topic() -> dict[str, list[str]]:
     return {k: sorted(set(v)) for k, v in out.items()}
 
 
-def read_span(reader: LogReader, start_ns: int | None,
-              end_ns: int | None) -> dict[str, dict[str, np.ndarray]]:
-    """Read every channel the estimator needs between two times (never /truth)."""
+def read_span(reader: LogReader, start_ns: int | None, end_ns: int | None,
+              times: TimeAudit | None = None) -> dict[str, dict[str, np.ndarray]]:
+    """Read every channel the estimator needs between two times (never /truth).
+
+    Samples in the intervals ``times`` excludes (a clock set back) are left out.
+    """
     span: dict[str, dict[str, np.ndarray]] = {}
     for topic, fields in _fields_by_topic().items():
         try:
             cols = reader.read_columns(topic, fields, start_ns, end_ns)
         except FieldMissingError as err:
-            raise InputDataError(f"{reader.path}: {err}") from err
-        d = {"log_time_ns": np.asarray(cols.log_time_ns)}
-        d.update({f: np.asarray(cols[f]) for f in fields})
+            raise InputDataError(f"{err}") from err
+        t = np.asarray(cols.log_time_ns)
+        keep = None
+        for a, b in times.excluded(topic) if times is not None else ():
+            out = (t < a) | (t >= b)
+            keep = out if keep is None else keep & out
+        d = {"log_time_ns": t if keep is None else t[keep]}
+        for f in fields:
+            v = np.asarray(cols[f])
+            if v.dtype.kind not in "fiub" or v.ndim != 1:
+                raise InputDataError(
+                    f"{reader.path}: channel {topic} ({cols.msgtype}): field {f!r} holds "
+                    f"{v.dtype} values of shape {v.shape[1:]}, expected one number a message")
+            d[f] = v if keep is None else v[keep]
         span[topic] = d
     return span
 
 
 def _check_channels(reader: LogReader) -> None:
+    """Every channel the estimator needs is there, with messages and the fields it reads.
+
+    Extra channels are ignored. Raises MissingChannelError, NotAShearerLogError or
+    InputDataError (a field missing: it names the field, the channel and its type).
+    """
     have = set(reader.channels)
     need = required_topics()
     missing = [t for t in need if t not in have]
+    if missing and reader.damage is not None:
+        raise DamagedInputError(
+            f"{reader.path}: missing channel{'s' if len(missing) > 1 else ''} "
+            f"{', '.join(missing)}, and the log is damaged ({reader.damage.problems[0]})")
     if len(missing) == len(need):
         raise NotAShearerLogError(
             f"{reader.path}: not a shearer log (none of the channels {', '.join(need)})")
@@ -137,21 +178,30 @@ def _check_channels(reader: LogReader) -> None:
     empty = [t for t in need if reader.channels[t].message_count == 0]
     if empty:
         raise MissingChannelError(f"{reader.path}: channel {empty[0]} has no messages")
+    for topic, fields in _fields_by_topic().items():
+        try:  # an empty time range: checks the fields, reads nothing
+            reader.read_columns(topic, fields, 0, 0)
+        except FieldMissingError as err:
+            raise InputDataError(str(err)) from err
 
 
-def _grid(reader: LogReader, dt: float) -> Grid:
-    firsts, lasts = [], []
-    for topic in required_topics():
-        cols = reader.read_columns(topic, ["header.stamp.sec"])
-        t = np.asarray(cols.log_time_ns)
-        firsts.append(int(t[0]))
-        lasts.append(int(t[-1]))
+def _grid(reader: LogReader, times: TimeAudit, dt: float) -> Grid:
+    lost = [t for t, c in times.channels.items() if c.samples == 0]
+    if lost:
+        n = reader.channels[lost[0]].message_count
+        raise DamagedInputError(
+            f"{reader.path}: channel {lost[0]}: none of its {n} messages is readable (lost "
+            "to damage); nothing to estimate")
+    firsts = [c.first_ns for c in times.channels.values()]
+    lasts = [c.last_ns for c in times.channels.values()]
     t0 = max(firsts) + round(dt * 1e9)
     t1 = min(lasts) - round(dt * 1e9)
-    n = int((t1 - t0) // round(dt * 1e9))
+    n = (t1 - t0) // round(dt * 1e9)
     if n < 10:
-        raise InputDataError(f"{reader.path}: the channels overlap for less than {10 * dt:.2f} s")
-    return Grid(t0, dt, n)
+        cls = InputDataError if reader.damage is None else DamagedInputError
+        raise cls(f"{reader.path}: the channels overlap for less than {10 * dt:.2f} s"
+                  + ("" if reader.damage is None else " of what is readable"))
+    return Grid(t0, dt, int(n))
 
 
 def estimate_log(
@@ -172,6 +222,8 @@ def estimate_log(
     parquet_path = Path(f"{out_prefix}.parquet")
     mcap_path = Path(f"{out_prefix}.mcap")
     for p in (parquet_path, mcap_path):
+        if Path(log).exists() and p.exists() and os.path.samefile(p, log):
+            raise WriterUsageError(f"{p}: is the input log; choose another output prefix")
         if p.exists() and not overwrite:
             from formats.errors import OutputExistsError
 
@@ -179,8 +231,10 @@ def estimate_log(
     with LogReader(log, allow_damaged=True) as reader:
         run = run_engine(reader, params, options, progress=progress)
         meta = _metadata(log, params, options, run.gains, run.grid, run.damage)
+        meta.update(_audit_metadata(run))
         outputs = run.smoothed if options.smoother else run.filtered
-        result = _write(iter(outputs), run.grid, parquet_path, mcap_path, meta, overwrite)
+        result = _write(iter(outputs), run.grid, parquet_path, mcap_path, meta, overwrite,
+                        _dropout_spans(run.times))
     dropped, gated, damage, grid = run.dropped, run.gated, run.damage, run.grid
     result.dropped_nan = dropped
     result.gated = gated
@@ -189,7 +243,25 @@ def estimate_log(
     result.wall_s = time.perf_counter() - started
     result.n_steps = grid.n_steps
     result.duration_s = grid.n_steps * grid.dt
+    result.times = run.times
+    result.divergence = run.divergence
+    result.diverged_windows = len(run.divergence)
+    result.span_ns = (int(grid.t0_ns), int(grid.time_ns(grid.n_steps - 1)))
     return result
+
+
+def _dropout_spans(times: TimeAudit | None) -> list[TimeSpan]:
+    return [] if times is None else times.dropouts() + times.overlaps()
+
+
+def _audit_metadata(run: EngineRun) -> dict[str, str]:
+    """What the checks found, as JSON (times in ns, and in s from the log's first sample)."""
+    meta = {} if run.times is None else run.times.metadata()
+    t_ref = run.grid.t0_ns if run.times is None else run.times.start_ns
+    meta["dropout_bits"] = json.dumps(required_topics())
+    meta["diverged"] = divergence_metadata(run.divergence, t_ref)
+    meta["nan_samples"] = json.dumps(run.dropped)
+    return meta
 
 
 @dataclass(slots=True)
@@ -203,14 +275,24 @@ class EngineRun:
     dropped: dict[str, int]
     gated: dict[str, int]
     damage: Any
+    #: the channels' time bases (estimator.timebase)
+    times: TimeAudit | None = None
+    #: stretches where the filter was inconsistent with the log (estimator.consistency)
+    divergence: list[Divergence] = field(default_factory=list)
 
 
 def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOptions, *,
                progress: ProgressFn | None = None) -> EngineRun:
-    """Run the filter (and the smoother, if asked) over every chunk of a log."""
+    """Run the filter (and the smoother, if asked) over every chunk of a log.
+
+    Checks the channels first (:func:`_check_channels`) and their time bases
+    (:func:`estimator.timebase.audit_log`); afterwards the consistency of the filter
+    (:func:`estimator.consistency.nis_divergence`, reported, not raised).
+    """
     _check_channels(reader)
     gains = tuple(options.strain_gains or params.strain.as_array())
-    grid = _grid(reader, options.dt)
+    times = audit_log(reader, required_topics())
+    grid = _grid(reader, times, options.dt)
     steps_per_chunk = max(1, round(options.chunk_s / options.dt))
     n_chunks = math.ceil(grid.n_steps / steps_per_chunk)
     dropped: dict[str, int] = {}
@@ -221,7 +303,7 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
         k1 = min(grid.n_steps, k0 + steps_per_chunk)
         t_a = int(grid.time_ns(k0)) - MARGIN_NS
         t_b = int(grid.time_ns(k1)) + MARGIN_NS
-        span = read_span(reader, t_a, t_b)
+        span = read_span(reader, t_a, t_b, times)
         prob = build_problem(span, grid, k0, k1, stiction_speed=FRICTION_SPEED)
         if i not in counted:
             counted.add(i)
@@ -246,8 +328,9 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
         _run_chunks(engine, chunk_at, n_chunks, options.smoother, filtered, smoothed,
                     progress)
     gated = {GROUPS[g].topic: int(c) for g, c in enumerate(engine.gated_count) if c}
-    return EngineRun(grid, gains, [f for f in filtered if f is not None],
-                     [s for s in smoothed if s is not None], dropped, gated, reader.damage)
+    outs = [f for f in filtered if f is not None]
+    return EngineRun(grid, gains, outs, [s for s in smoothed if s is not None], dropped,
+                     gated, reader.damage, times, nis_divergence(outs, grid))
 
 
 def _run_chunks(engine: Engine, chunk_at: Callable[[int], Any], n_chunks: int,
@@ -288,7 +371,27 @@ UNITS = {**{f: ("N m" if f.startswith("T_") else "N") for f in FORCE_NAMES}}
 
 
 def _write(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path, mcap_path: Path,
-           meta: dict[str, str], overwrite: bool) -> EstimateResult:
+           meta: dict[str, str], overwrite: bool,
+           dropouts: list[TimeSpan] | None = None) -> EstimateResult:
+    """Write both outputs, each to a temporary file renamed into place when complete.
+
+    A failure (disk full, ...) leaves neither output under its final name, and no
+    temporary file either.
+    """
+    try:
+        return _write_files(outputs, grid, parquet_path, mcap_path, meta, overwrite,
+                            dropouts or [])
+    except FormatError:  # already says what went wrong (UnwritableOutputError, ...)
+        raise
+    except OSError as err:
+        raise UnwritableOutputError(
+            f"{parquet_path.parent}: writing the estimate failed: {err.strerror or err}"
+        ) from err
+
+
+def _write_files(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path,
+                 mcap_path: Path, meta: dict[str, str], overwrite: bool,
+                 dropouts: list[TimeSpan]) -> EstimateResult:
     fields = [pa.field("log_time_ns", pa.int64(), metadata={"unit": "ns since epoch, UTC"})]
     for f in FORCE_NAMES:
         fields.append(pa.field(f, pa.float64(), metadata={"unit": UNITS[f]}))
@@ -302,17 +405,18 @@ def _write(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path, mcap_
         pa.field("rows", pa.int16(), metadata={"unit": "measurement rows used"}),
         pa.field("gated", pa.int32(), metadata={"unit": "bitmask of gated channels"}),
         pa.field("gap", pa.bool_(), metadata={"unit": "true: prediction only"}),
+        pa.field("dropout", pa.int32(), metadata={
+            "unit": "bitmask of channels in a dropout (bit i: metadata dropout_bits[i])"}),
     ]
+    bits = {t: i for i, t in enumerate(required_topics())}
     schema = pa.schema(fields, metadata={k.encode(): v.encode() for k, v in meta.items()})
     parquet_path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{parquet_path.name}.", suffix=".tmp",
-                                    dir=parquet_path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
+    pq_out = AtomicOutput(parquet_path, overwrite=overwrite)
     gap_steps = 0
+    committed = False
     try:
-        with pq.ParquetWriter(tmp, schema, compression="zstd") as pw, \
-                LogWriter(mcap_path, overwrite=overwrite) as mw:
+        with LogWriter(mcap_path, overwrite=overwrite) as mw, \
+                pq.ParquetWriter(pq_out.file, schema, compression="zstd") as pw:
             ch = mw.add_channel("/estimate/forces", "shearer_msgs/msg/ForceEstimate",
                                 frame_id="shearer")
             mw.add_metadata("shearer.estimate", meta)
@@ -332,6 +436,7 @@ def _write(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path, mcap_
                 cols["rows"] = out.rows.astype(np.int16)
                 cols["gated"] = out.gated.astype(np.int32)
                 cols["gap"] = gap
+                cols["dropout"] = mask_steps(dropouts, bits, t)
                 pw.write_table(pa.table(cols, schema=schema))
                 # ROS 2 field names are lower case: f_nl is F_nl (formats/msg/ForceEstimate)
                 mcols = {f.lower(): out.forces[:, j] for j, f in enumerate(FORCE_NAMES)}
@@ -340,8 +445,12 @@ def _write(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path, mcap_
                 mcols["nis"] = out.nis
                 mcols["gap"] = gap.astype(np.uint8)
                 mw.write_columns(ch, t, mcols)
-        os.replace(tmp, parquet_path)
+            pw.close()
+            pq_out.commit()   # the Parquet first: if that fails, the MCAP is discarded
+            committed = True  # (the with block raises), then the MCAP on leaving it
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        pq_out.discard()
+        if committed:  # the MCAP failed after the Parquet was in place: neither stays
+            parquet_path.unlink(missing_ok=True)
         raise
     return EstimateResult(parquet_path, mcap_path, 0, 0.0, 0.0, gap_steps=gap_steps)

@@ -71,9 +71,10 @@ def exit_code_for(err: BaseException) -> ExitCode | None:
     from formats import errors as fmt
     from model.errors import ModelError
 
-    if isinstance(err, fmt.OutputExistsError | fmt.UnwritableOutputError):
+    if isinstance(err, fmt.OutputExistsError | fmt.UnwritableOutputError
+                  | fmt.WriterUsageError):
         return ExitCode.USAGE
-    if isinstance(err, fmt.DamagedLogError):
+    if isinstance(err, fmt.DamagedLogError | est.DamagedInputError):
         return ExitCode.DAMAGED
     if isinstance(err, est.DivergedError):
         return ExitCode.DIVERGED
@@ -109,4 +110,16 @@ def library_errors() -> Iterator[None]:
         code = exit_code_for(err)
         if code is None or debug_enabled():
             raise
-        fail(str(err), code)
+        fail(_cli_wording(err), code)
+
+
+def _cli_wording(err: Exception) -> str:
+    """The library's message, with the option a user types instead of the keyword."""
+    from formats.errors import OutputExistsError
+
+    message = str(err)
+    if isinstance(err, OutputExistsError):
+        message = message.replace("; pass overwrite=True to replace it", "")
+        if "--force" not in message:
+            message += " (use --force to replace it)"
+    return message

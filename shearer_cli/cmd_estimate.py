@@ -4,9 +4,12 @@ from __future__ import annotations
 
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from estimator.pipeline import EstimateResult
 
 from ._common import fail, library_errors, progress, warn
 from .errors import ExitCode
@@ -80,8 +83,18 @@ def estimate(
     if calibration is None:
         warn("no --calibration given: used the nominal strain gains of "
              f"{machine.source} (forces that lean on the strains may be biased)")
+    _report(log, result, quiet=quiet)
+
+
+def _report(log: Path, result: EstimateResult, *, quiet: bool) -> None:
+    """Warnings for what was found in the log, then the exit code it calls for."""
+    from estimator.consistency import describe_divergence
+
     for topic, n in result.dropped_nan.items():
         warn(f"{log}: {topic}: skipped {n} samples with NaN or infinite values")
+    lines = [] if result.times is None else result.times.describe()
+    for line in lines:
+        warn(f"{log}: {line}")
     for topic, n in result.gated.items():
         warn(f"{log}: {topic}: {n} updates rejected as outliers (innovation gate)")
     if result.gap_steps:
@@ -92,6 +105,22 @@ def estimate(
         typer.echo(f"wrote {result.parquet} and {result.mcap}: {result.n_steps} steps, "
                    f"{result.duration_s:.1f} s of log in {result.wall_s:.1f} s "
                    f"({speed:.0f}x real time)", err=True)
+    t_ref = result.times.start_ns if result.times is not None else result.span_ns[0]
+    code = ExitCode.OK
     if result.damaged:
-        warn(f"{log}: damaged: {result.damaged}; processed the readable part")
-        raise typer.Exit(int(ExitCode.DAMAGED))
+        head, *problems = result.damaged.splitlines()
+        a, b = ((t - t_ref) * 1e-9 for t in result.span_ns)
+        warn(f"{head}; estimated the readable part, {a:.1f} s to {b:.1f} s "
+             "(`shearer recover` writes a repaired copy)")
+        for p in problems[:5]:
+            typer.echo(f"  {p.strip()}", err=True)
+        if len(problems) > 5:
+            typer.echo(f"  ... and {len(problems) - 5} more", err=True)
+        code = ExitCode.DAMAGED
+    elif result.times is not None and result.times.lost_data:
+        code = ExitCode.DAMAGED   # samples dropped where time went backwards (warned above)
+    for line in describe_divergence(result.divergence, t_ref):
+        warn(f"{log}: {line}; outputs written, flagged in their metadata 'diverged'")
+        code = ExitCode.DIVERGED
+    if code != ExitCode.OK:
+        raise typer.Exit(int(code))
