@@ -19,7 +19,7 @@ r"""Named scenarios: deterministic for a seed, built from the machine parameters
     picks as a Poisson process (``[faults].lost_pick_rate`` per drum per shift) and slow
     pick wear (``r_n`` rising with the cutting energy).
 
-``calibration`` (default 360 s)
+``calibration`` (default 540 s)
     The manoeuvres of the strain-gauge calibration (docs/calibration.md). (1) Flitting at
     0.3 m/s with the drums off and stopped (no cutting loads) while the haulage drives'
     load-share bias steps through 0, +40, 0, -40, +80, -80, 0 kN (one drive +dF, the
@@ -27,12 +27,11 @@ r"""Named scenarios: deterministic for a seed, built from the machine parameters
     the change in ``F_hr - F_hl`` (Eq. 24), which fixes ``K_eps_c``. (2) The machine
     stops, the drums spin up, the arms re-range for cutting towards -x (left drum
     leading), and it sumps at half speed into the coal ahead and cuts at 6 m/min for
-    about 55 s; (3) it stops, re-ranges for +x (right drum leading) and sumps and cuts
-    again, ending with 60 s of steady cutting at 6 m/min. Each arm thus trails (at the
-    floor, where its axial load is large) in one of the two cuts, so the arm strains
-    fix ``K_eps_l`` and ``K_eps_r``; the leading arm, ranged up at the roof, carries
-    almost no axial load. The machine's true gains differ from nominal (drawn from the
-    seed, up to +-15 %).
+    150 s; (3) it stops, re-ranges for +x (right drum leading), sumps and cuts again for
+    150 s. Each arm thus trails (at the floor, where its axial load is large) in one of
+    the two cuts, so the arm strains fix ``K_eps_l`` and ``K_eps_r``; the leading arm,
+    ranged up at the roof, carries almost no axial load. The machine's true gains differ
+    from nominal (drawn from the seed, up to +-15 %).
 
 ``demo`` (default 180 s)
     Start-up as in ``plain-coal``, steady cutting, then a lost pick on the leading (right)
@@ -133,7 +132,7 @@ class Scenario:
 _DEFAULTS: dict[str, float] = {
     "plain-coal": 120.0,
     "shift": 0.0,        # [shift].duration
-    "calibration": 360.0,
+    "calibration": 540.0,
     "demo": 180.0,
 }
 
@@ -144,8 +143,14 @@ SCENARIOS: tuple[str, ...] = tuple(_DEFAULTS)
 _DRUMS_ON_S = 1.0
 _HAUL_ON_S = 4.0
 _FRONT_GAP_M = 0.25
-# Time to re-range both arms for the other direction at [hydraulics].ram_rate [s].
+# Calibration cuts: time to re-range both arms for the other direction at
+# [hydraulics].ram_rate, the sump at half speed (from moving off, the approach to the
+# front included) and the cut at full speed [s]. The arm gains are only as good as the
+# estimated mean axial force of the trailing arm, whose error (mostly the haulage force
+# noise) averages down as 1/sqrt(cut time): 150 s gives about 0.035 % (seeds 1-6).
 _RERANGE_S = 30.0
+_SUMP_S = 25.0
+_CUT_S = 150.0
 
 
 def default_duration(name: str, params: ShearerParams) -> float:
@@ -230,13 +235,13 @@ def _calibration(params: ShearerParams, duration: float, seed: int) -> Scenario:
     t_rev = t_stop + 16.0            # stopped: pass towards -x, left drum leading
     t_go = t_rev + _RERANGE_S
     cmds.append(Command(t_go, -v_sump, True, True))
-    cmds.append(Command(t_go + 25.0, -v_cut, True, True))
-    t_fwd_stop = t_go + 80.0
+    cmds.append(Command(t_go + _SUMP_S, -v_cut, True, True))
+    t_fwd_stop = t_go + _SUMP_S + _CUT_S
     cmds.append(Command(t_fwd_stop, 0.0, True, True))
     t_fwd = t_fwd_stop + 10.0        # stopped: pass towards +x, right drum leading
     t_go = t_fwd + _RERANGE_S
     cmds.append(Command(t_go, v_sump, True, True))
-    cmds.append(Command(t_go + 25.0, v_cut, True, True))
+    cmds.append(Command(t_go + _SUMP_S, v_cut, True, True))
     commands = tuple(cmds)
     # Flitting ends short of the coal front; each cut's front lies just ahead of both
     # drums when its pass starts (the machine stands there).
