@@ -1,0 +1,382 @@
+"""`shearer report` as one library call: estimate (or log) in, report directory out.
+
+:func:`make_report` reads the estimate (running ``shearer estimate`` first when given a
+log), cuts it into drum revolutions, finds the passes, runs both detectors, computes the
+statistics, scores itself when the log carries the simulator's truth, draws the figures
+and writes, each to a temporary file renamed into place:
+
+- ``DIR/figures/*.png``, ``DIR/revolutions.parquet`` (per-revolution statistics),
+- ``DIR/report.html`` (the human report),
+- ``DIR/report.json`` (machine-readable, ``schema_version``), written last.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from model.params import ShearerParams, load_params
+
+from .detect import EVENT_KINDS, Detections, ReportEvent, detect
+from .errors import NoCuttingError, ReportInputError, ReportOutputExistsError, ReportUsageError
+from .inputs import Estimate, LogExtras, read_estimate, read_log_extras
+from .motion import drum_axis_speed
+from .passes import Pass, RevolutionRoles, find_passes, roles_of
+from .picks import PickSettings
+from .revolutions import DRUMS, FORCES_OF, Revolutions, cut_revolutions
+from .scoring import face_offset, score
+from .seam import SeamSettings, seam_features
+from .signature import lacing_picks
+from .stats import RevolutionStats, aggregate, face_bins, revolution_stats
+
+__all__ = ["SCHEMA_VERSION", "ReportOptions", "ReportResult", "make_report", "output_paths"]
+
+SCHEMA_VERSION = 1
+N_ORDERS = 6
+MAX_EVENT_FIGURES = 4
+
+
+@dataclass(frozen=True, slots=True)
+class ReportOptions:
+    """What `shearer report` does (validated on construction)."""
+
+    out_dir: Path = Path("report")
+    log: Path | None = None
+    params_path: Path | None = None
+    overwrite: bool = False
+    face_bin_m: float = 5.0
+    figures: bool = True
+    fail_on: tuple[str, ...] = ()
+    pick: PickSettings = field(default_factory=PickSettings)
+    seam: SeamSettings = field(default_factory=SeamSettings)
+
+    def __post_init__(self) -> None:
+        unknown = [k for k in self.fail_on if k not in EVENT_KINDS]
+        if unknown:
+            raise ReportUsageError(f"--fail-on: unknown event kind {unknown[0]!r} "
+                                   f"(choose from {', '.join(EVENT_KINDS)})")
+        if not 0.5 <= self.face_bin_m <= 100.0:
+            raise ReportUsageError(f"face bin must lie in [0.5, 100] m, got {self.face_bin_m}")
+
+
+@dataclass(slots=True)
+class ReportResult:
+    """What :func:`make_report` wrote and found."""
+
+    document: dict[str, Any]
+    json_path: Path
+    html_path: Path
+    figure_paths: list[Path]
+    failed_kinds: list[str]
+    warnings: list[str]
+    wall_s: float
+    estimate_wall_s: float = 0.0
+
+
+def output_paths(out_dir: Path) -> list[Path]:
+    """The files the report writes whatever it finds (figures besides)."""
+    return [out_dir / "report.json", out_dir / "report.html", out_dir / "revolutions.parquet"]
+
+
+def _check_outputs(out_dir: Path, overwrite: bool) -> None:
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ReportUsageError(f"{out_dir}: exists and is not a directory")
+    if overwrite:
+        return
+    existing = [p for p in output_paths(out_dir) if p.exists()]
+    figs = out_dir / "figures"
+    if figs.is_dir():
+        existing += sorted(figs.glob("*.png"))
+    if existing:
+        raise ReportOutputExistsError(f"{existing[0]}: already exists (use --force to "
+                                      "replace the report)")
+
+
+def _write(path: Path, data: bytes, overwrite: bool) -> None:
+    from formats.atomic import AtomicOutput
+    from formats.errors import OutputExistsError
+
+    try:
+        out = AtomicOutput(path, overwrite=overwrite)
+    except OutputExistsError as err:
+        raise ReportOutputExistsError(f"{path}: already exists (use --force)") from err
+    try:
+        out.file.write(data)
+        out.commit()
+    except BaseException:
+        out.discard()
+        raise
+
+
+def _estimate_first(log: Path, out_dir: Path, params: ShearerParams,
+                    overwrite: bool) -> tuple[Path, float]:
+    """Run `shearer estimate` with the design suited to detection (odd drum orders)."""
+    from estimator.pipeline import EstimateOptions, estimate_log
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    res = estimate_log(log, out_dir / "estimate", params,
+                       EstimateOptions(design="harmonic7-odd"), overwrite=overwrite)
+    return res.parquet, res.wall_s
+
+
+def _resolve_log(est: Estimate, given: Path | None) -> Path | None:
+    if given is not None:
+        if not given.is_file():
+            raise ReportInputError(f"{given}: no such log file")
+        return given
+    src = est.source_log
+    if not src:
+        return None
+    for cand in (Path(src), est.path.parent / src, est.path.parent / Path(src).name):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def _revolutions(est: Estimate, params: ShearerParams,
+                 extras: LogExtras | None) -> dict[str, Revolutions]:
+    speed = drum_axis_speed(est.t_ns, est.face_m, params,
+                            extras.arms if extras is not None else None)
+    out: dict[str, Revolutions] = {}
+    for drum in DRUMS:
+        forces = {q: est.forces[c] for q, c in FORCES_OF[drum].items()}
+        forces["v"] = speed[drum]
+        theta = est.theta_left if drum == "left" else est.theta_right
+        out[drum] = cut_revolutions(est.t_ns, theta, est.face_m, forces, est.gap, drum=drum,
+                                    nominal_speed_rad_s=params.drum.speed, n_orders=N_ORDERS)
+    return out
+
+
+def _revolution_table(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
+                      rstats: dict[str, RevolutionStats], det: Detections) -> bytes:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = []
+    for d, r in revs.items():
+        ro = roles[d]
+        cols: dict[str, Any] = {
+            "drum": np.full(r.n, d), "revolution": np.arange(r.n),
+            "t_start_ns": r.t_start_ns, "t_end_ns": r.t_end_ns, "face_position_m": r.face_m,
+            "pass": ro.pass_index, "direction": ro.direction, "leading": ro.leading,
+            "cutting": ro.cutting, "full_web": ro.full_web,
+            "drum_speed_rad_s": r.speed_rad_s, "haulage_speed_m_s": r.haul_m_s,
+        }
+        for q in ("F_n", "F_x", "F_y", "T_c"):
+            cols[f"{q}_mean"] = r.mean[q]
+            cols[f"{q}_rms"] = r.rms[q]
+            cols[f"{q}_peak"] = r.peak[q]
+        for q in ("F_x", "F_y", "T_c"):
+            for k in range(1, N_ORDERS + 1):
+                cols[f"{q}_order{k}_amplitude"] = np.abs(r.coef[q][:, k])
+                cols[f"{q}_order{k}_phase_rad"] = np.angle(r.coef[q][:, k])
+        cols["power_w"] = rstats[d].power_w
+        cols["specific_energy_j_m3"] = rstats[d].specific_energy_j_m3
+        z = det.imbalance[d]
+        cols["imbalance_share"] = np.abs(z)
+        cols["imbalance_angle_rad"] = np.mod(np.angle(z), 2 * np.pi)
+        cols["out_of_seam_score"] = det.seam_score[d]
+        tables.append(pa.table(cols))
+    table = pa.concat_tables(tables)
+    buf = io.BytesIO()
+    pq.write_table(table, buf, compression="zstd")
+    return buf.getvalue()
+
+
+def make_report(input_path: Path, options: ReportOptions) -> ReportResult:
+    """Write the report of a shift into ``options.out_dir``.
+
+    Parameters
+    ----------
+    input_path : Path
+        ``shearer estimate`` output (``PREFIX.parquet``) or a shift log (``.mcap``, then
+        the estimate is made first, into ``DIR/estimate.parquet`` and ``.mcap``).
+    options : ReportOptions
+
+    Raises
+    ------
+    ReportError
+        Bad input (exit 3), outputs that exist without ``overwrite`` or a bad option
+        (exit 2). Errors of :mod:`formats` and :mod:`estimator` when estimating first.
+    """
+    started = time.perf_counter()
+    warnings: list[str] = []
+    out_dir = options.out_dir
+    _check_outputs(out_dir, options.overwrite)
+    params = load_params(options.params_path)
+    est_wall = 0.0
+    log_path: Path | None = options.log
+    if input_path.suffix.lower() == ".mcap":
+        if not input_path.is_file():
+            raise ReportInputError(f"{input_path}: no such log file")
+        parquet, est_wall = _estimate_first(input_path, out_dir, params, options.overwrite)
+        log_path = input_path
+    else:
+        parquet = input_path
+    t_read = time.perf_counter()
+    est = read_estimate(parquet)
+    if est.n < 100:
+        raise NoCuttingError(f"{parquet}: only {est.n} estimator steps; nothing to report")
+    digest = est.metadata.get("params_digest")
+    if digest and params.digest and digest != params.digest:
+        warnings.append(f"{parquet}: estimated with parameters {digest}, reporting with "
+                        f"{params.digest} ({params.source})")
+    if est.metadata.get("design") and "odd" not in est.metadata["design"]:
+        warnings.append(f"{parquet}: design {est.metadata['design']} has no odd drum orders; "
+                        "a lost pick shows only in part (estimate with harmonic7-odd)")
+    log_path = _resolve_log(est, log_path)
+    extras = read_log_extras(log_path) if log_path is not None else None
+    if extras is None:
+        warnings.append("no log found: the drum axes' motion comes from the odometry alone "
+                        "and the report does not score itself")
+    elif extras.arms is None:
+        warnings.append(f"{log_path}: no arm angles or pitch; drum axis motion from odometry")
+
+    revs = _revolutions(est, params, extras)
+    passes = find_passes(est.t_ns, est.face_m, params)
+    roles = {d: roles_of(revs[d], passes, params) for d in DRUMS}
+    if not any(roles[d].cutting.any() for d in DRUMS):
+        raise NoCuttingError(f"{parquet}: no drum revolution while cutting (drums at speed, "
+                             "machine moving, loaded); nothing to report")
+    feats = {d: seam_features(revs[d], roles[d], params) for d in DRUMS}
+    det = detect(revs, roles, feats, params, lacing_picks(params),
+                 pick_settings=options.pick, seam_settings=options.seam)
+    rstats = {d: revolution_stats(revs[d], roles[d], params) for d in DRUMS}
+    stats = aggregate(revs, roles, rstats, passes, N_ORDERS)
+    bins = face_bins(revs, roles, rstats, options.face_bin_m)
+    events_json = [e.to_json() for e in det.events]
+    scored: dict[str, Any] | None = None
+    if extras is not None and extras.truth_events is not None:
+        offset = face_offset(extras.truth_events, est.t_ns, est.face_m)
+        cut_t = {d: revs[d].t_mid_ns[roles[d].cutting] for d in DRUMS}
+        scored = score(det.events, extras.truth_events, offset_m=offset,
+                       end_ns=int(est.t_ns[-1]), cutting_times=cut_t)
+    failed = sorted({e.kind for e in det.events if e.kind in options.fail_on})
+    doc: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "generator": "shearer report",
+        "input": {
+            "estimate": str(parquet), "log": None if log_path is None else str(log_path),
+            "design": est.metadata.get("design"), "params_name": params.name,
+            "params_digest": params.digest, "start_time_ns": int(est.t_ns[0]),
+            "end_time_ns": int(est.t_ns[-1]),
+            "duration_s": round((int(est.t_ns[-1]) - int(est.t_ns[0])) * 1e-9, 3),
+            "scenario": extras.scenario if extras is not None else {},
+        },
+        "summary": _summary(det.events, passes, failed, options.fail_on),
+        "events": events_json,
+        "detector": {
+            "pick_failure": {**_asdict(options.pick),
+                             "imbalance_sigma": {d: round(s, 5) for d, s in
+                                                 det.imbalance_sigma.items()}},
+            "out_of_seam": _asdict(options.seam),
+        },
+        "statistics": {**stats, "face_bins": bins, "face_bin_m": options.face_bin_m},
+        "score": scored,
+        "warnings": warnings,
+    }
+    t_fig = time.perf_counter()
+    figure_files: list[tuple[str, bytes, str]] = []
+    if options.figures:
+        figure_files = _figures(est, revs, roles, rstats, passes, det, options)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    if figure_files:
+        (out_dir / "figures").mkdir(exist_ok=True)
+    for name, png, _ in figure_files:
+        p = out_dir / "figures" / name
+        _write(p, png, options.overwrite)
+        paths.append(p)
+    _write(out_dir / "revolutions.parquet", _revolution_table(revs, roles, rstats, det),
+           options.overwrite)
+    doc["timing_s"] = {"estimate": round(est_wall, 2),
+                       "analysis": round(t_fig - t_read, 2),
+                       "figures": round(time.perf_counter() - t_fig, 2)}
+    from .document import render_html
+
+    page = render_html(doc, [(f"figures/{n}", cap) for n, _, cap in figure_files])
+    _write(out_dir / "report.html", page.encode("utf-8"), options.overwrite)
+    doc["timing_s"]["total"] = round(time.perf_counter() - started, 2)
+    text = json.dumps(doc, indent=1, allow_nan=False, default=_json_default)
+    _write(out_dir / "report.json", text.encode("utf-8"), options.overwrite)
+    return ReportResult(doc, out_dir / "report.json", out_dir / "report.html", paths, failed,
+                        warnings, time.perf_counter() - started, est_wall)
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.floating):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def _asdict(obj: Any) -> dict[str, Any]:
+    import dataclasses
+
+    return {k: (list(v) if isinstance(v, tuple) else v)
+            for k, v in dataclasses.asdict(obj).items()}
+
+
+def _summary(events: list[ReportEvent], passes: list[Pass], failed: list[str],
+             fail_on: tuple[str, ...]) -> dict[str, Any]:
+    counts = {k: sum(1 for e in events if e.kind == k) for k in EVENT_KINDS}
+    if not events:
+        verdict = "No pick failure and no out-of-seam cutting found."
+    else:
+        bits = []
+        if counts["pick_failure"]:
+            n = counts["pick_failure"]
+            bits.append(f"{n} lost pick{'s' if n > 1 else ''}")
+        if counts["out_of_seam"]:
+            n = counts["out_of_seam"]
+            bits.append(f"{n} out-of-seam episode{'s' if n > 1 else ''}")
+        verdict = "Found " + " and ".join(bits) + "."
+    return {"verdict": verdict, "events": counts, "passes": len(passes),
+            "fail_on": list(fail_on), "failed": failed}
+
+
+def _figures(est: Estimate, revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
+             rstats: dict[str, RevolutionStats], passes: list[Pass], det: Detections,
+             options: ReportOptions) -> list[tuple[str, bytes, str]]:
+    from . import figures as fg
+
+    out: list[tuple[str, bytes, str]] = []
+    out.append(("timeline.png", fg.timeline_figure(est.t_ns, est.face_m, passes, det.events),
+                "Shift timeline: face position with the passes (shaded by leading drum) and "
+                "the events of each drum."))
+    out.append(("face.png", fg.face_figure(revs, roles, rstats, passes, det.events),
+                "Torque, vertical force and specific energy along the face, per pass and drum; "
+                "shaded: out-of-seam episodes (brown roof, green floor); purple lines: lost "
+                "picks."))
+    out.append(("evidence.png", fg.evidence_figure(revs, det, options.seam.on_score,
+                                                   int(est.t_ns[0])),
+                "What the detectors saw: each drum's pick imbalance (a lost vane pick adds "
+                "6.25 % of the web) and its out-of-seam score with the threshold."))
+    picks = [e for e in det.events if e.kind == "pick_failure"][:MAX_EVENT_FIGURES]
+    for i, e in enumerate(picks):
+        out.append((f"angle_pick{i + 1}.png",
+                    fg.angle_figure(est, revs[e.drum], roles[e.drum], e),
+                    f"Forces of the {e.drum} drum against drum angle before and after lost pick "
+                    f"{e.extra['pick_index']}: single revolutions, healthy average, average "
+                    "after the loss."))
+        out.append((f"spectrum_pick{i + 1}.png",
+                    fg.spectrum_figure(revs[e.drum], roles[e.drum], e),
+                    f"Drum-order spectrum of the {e.drum} drum before and after lost pick "
+                    f"{e.extra['pick_index']}: the odd orders appear."))
+    if not picks:
+        seam = [e for e in det.events if e.kind == "out_of_seam"][:1]
+        drum = seam[0].drum if seam else max(DRUMS, key=lambda d: int(roles[d].cutting.sum()))
+        out.append(("angle.png", fg.angle_figure(est, revs[drum], roles[drum],
+                                                 seam[0] if seam else None),
+                    f"Forces of the {drum} drum against drum angle over 40 healthy "
+                    "revolutions and their synchronous average."))
+    return out

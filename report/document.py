@@ -1,0 +1,189 @@
+"""The human report (HTML with PNG figures) and the short summary table.
+
+The HTML is one self-contained page that refers to the PNG files next to it, in
+``figures/``: a verdict, the events table, the figures, the per-pass statistics and, for
+a simulated log, the scores against the truth. Every value comes from the JSON report,
+so the two never disagree.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import html
+import math
+from typing import Any
+
+__all__ = ["render_html", "summary_rows"]
+
+
+def _time(t_ns: int | None) -> str:
+    if t_ns is None:
+        return "open"
+    t = _dt.datetime.fromtimestamp(t_ns / 1e9, tz=_dt.UTC)
+    return t.strftime("%H:%M:%S")
+
+
+def _f(x: Any, fmt: str = "{:.1f}") -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float) and not math.isfinite(x):
+        return "-"
+    return fmt.format(x)
+
+
+def event_rows(doc: dict[str, Any]) -> list[list[str]]:
+    """One row per event: kind, drum, start, end, face, detail, confidence."""
+    rows = []
+    for e in doc["events"]:
+        if e["kind"] == "pick_failure":
+            detail = (f"pick {e['pick_index']} at {math.degrees(e['pick_angle_rad']):.0f} deg "
+                      f"(p={e['pick_index_probability']:.2f}); imbalance "
+                      f"{100 * e['imbalance_step']:.1f} % of web")
+            face = f"{e['face_start_m']:.1f} m"
+        else:
+            detail = (f"{e['contact']}, severity {e['severity']:.2f} (rock share of load), "
+                      f"load {100 * e['load_rise']:+.0f} %")
+            face = f"{e['face_start_m']:.1f} - {_f(e['face_end_m'])} m"
+        rows.append([e["kind"].replace("_", " "), e["drum"], _time(e["start_time_ns"]),
+                     _time(e["end_time_ns"]), face, detail, f"{e['confidence']:.2f}"])
+    return rows
+
+
+def summary_rows(doc: dict[str, Any]) -> list[list[str]]:
+    """Rows of the short summary the CLI prints (quantity, left, right)."""
+    sh = doc["statistics"]["shift"]
+    rows: list[list[str]] = []
+
+    def drum(d: str, *keys: str, scale: float = 1.0, fmt: str = "{:.1f}") -> str:
+        v: Any = sh.get(d, {})
+        for k in keys:
+            v = v.get(k) if isinstance(v, dict) else None
+        return _f(None if v is None else float(v) * scale, fmt)
+
+    rows.append(["cutting revolutions", drum("left", "revolutions", fmt="{:.0f}"),
+                 drum("right", "revolutions", fmt="{:.0f}")])
+    rows.append(["mean |T_c| [kN m]", drum("left", "T_c", "mean", scale=1e-3),
+                 drum("right", "T_c", "mean", scale=1e-3)])
+    rows.append(["peak |T_c| [kN m]", drum("left", "T_c", "peak", scale=1e-3),
+                 drum("right", "T_c", "peak", scale=1e-3)])
+    rows.append(["specific energy [MJ/m^3]",
+                 drum("left", "specific_energy_mj_m3", "mean", fmt="{:.2f}"),
+                 drum("right", "specific_energy_mj_m3", "mean", fmt="{:.2f}")])
+    for kind in ("pick_failure", "out_of_seam"):
+        n = {d: sum(1 for e in doc["events"] if e["kind"] == kind and e["drum"] == d)
+             for d in ("left", "right")}
+        rows.append([kind.replace("_", " ") + " events", str(n["left"]), str(n["right"])])
+    return rows
+
+
+def _table(head: list[str], rows: list[list[str]]) -> str:
+    th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
+                   for r in rows)
+    return f"<table><thead><tr>{th}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _score_html(score: dict[str, Any] | None) -> str:
+    if not score:
+        return "<p>No ground truth in the log (a real shift): no self-scoring.</p>"
+    p, s = score["pick_failure"], score["out_of_seam"]
+
+    def pct(x: Any) -> str:
+        return "-" if x is None else f"{100 * x:.0f} %"
+
+    rows = [
+        ["pick failure", str(p["true"]), str(p["detected"]), pct(p["recall"]),
+         pct(p["precision"]),
+         f"{_f(p['latency_revolutions']['median'], '{:.0f}')} rev. "
+         f"({_f(p['latency_s']['median'])} s)",
+         _f(p["face_error_m"]["median"], "{:.2f}") + " m", "-"],
+        ["out of seam", str(s["true"]), str(s["detected"]), pct(s["recall"]),
+         pct(s["precision"]), "-",
+         _f(s["face_start_error_m"]["median"], "{:.2f}") + " m",
+         _f(s["face_end_error_m"]["median"], "{:.2f}") + " m"],
+    ]
+    acc = s["acceptance_subset"]
+    return (_table(["kind", "true", "detected", "recall", "precision", "median latency",
+                    "median face error (start)", "median face error (end)"], rows)
+            + f"<p>Out-of-seam episodes {html.escape(acc['rule'])}: {acc['found']} of "
+              f"{acc['true']} found. Pick index right for "
+              f"{pct(p['pick_index_correct'])} of the matched lost picks; median angle "
+              f"error {_f(p['angle_error_rad']['median'], '{:.2f}')} rad. Face positions "
+              f"compared in the truth frame (odometry + {score['face_frame_offset_m']:.2f} m)."
+              "</p>")
+
+
+_CSS = """
+body { font-family: -apple-system, Segoe UI, Helvetica, Arial, sans-serif; margin: 2em auto;
+       max-width: 1100px; color: #222; line-height: 1.4; }
+h1 { font-size: 1.6em; } h2 { font-size: 1.25em; margin-top: 1.6em; border-bottom: 1px solid #ccc; }
+table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.92em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; }
+th { background: #f0f0f0; }
+.verdict { font-size: 1.15em; padding: 0.6em 1em; border-radius: 4px; }
+.ok { background: #e7f5e7; } .alert { background: #fdecea; }
+figure { margin: 1em 0; } figcaption { font-size: 0.9em; color: #555; }
+img { max-width: 100%; border: 1px solid #ddd; }
+code { background: #f4f4f4; padding: 0 0.2em; }
+"""
+
+
+def render_html(doc: dict[str, Any], figures: list[tuple[str, str]]) -> str:
+    """The report page; ``figures`` are (relative PNG path, caption) pairs."""
+    inp = doc["input"]
+    n_ev = len(doc["events"])
+    verdict = doc["summary"]["verdict"]
+    cls = "ok" if n_ev == 0 else "alert"
+    parts = [
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        f"<title>Shift report: {html.escape(str(inp.get('estimate', '')))}</title>",
+        f"<style>{_CSS}</style></head><body>",
+        "<h1>Shearer shift report</h1>",
+        f"<p>Estimate <code>{html.escape(str(inp.get('estimate')))}</code>"
+        + (f", log <code>{html.escape(str(inp['log']))}</code>" if inp.get("log") else "")
+        + f"; {_time(inp['start_time_ns'])} to {_time(inp['end_time_ns'])} UTC "
+          f"({inp['duration_s'] / 3600:.2f} h); machine <code>"
+          f"{html.escape(str(inp.get('params_name')))}</code>; estimator design "
+          f"<code>{html.escape(str(inp.get('design')))}</code>.</p>",
+        f"<p class='verdict {cls}'>{html.escape(verdict)}</p>",
+        "<h2>Events</h2>",
+    ]
+    if n_ev:
+        parts.append(_table(["kind", "drum", "start (UTC)", "end (UTC)", "face position",
+                             "detail", "confidence"], event_rows(doc)))
+    else:
+        parts.append("<p>No pick failure and no out-of-seam cutting found.</p>")
+    parts.append("<h2>Summary</h2>")
+    parts.append(_table(["", "left drum", "right drum"], summary_rows(doc)))
+    parts.append("<h2>Figures</h2>")
+    for path, caption in figures:
+        parts.append(f"<figure><img src='{html.escape(path)}' alt='{html.escape(caption)}'>"
+                     f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+    parts.append("<h2>Passes</h2>")
+    prow = []
+    for p in doc["statistics"]["passes"]:
+        for d in ("left", "right"):
+            s = p["drums"].get(d, {})
+            if not s.get("revolutions"):
+                continue
+            prow.append([str(p["index"] + 1), f"{'+x' if p['direction'] > 0 else '-x'}",
+                         d + (" (lead)" if p["leading_drum"] == d else " (trail)"),
+                         f"{p['face_start_m']:.1f} - {p['face_end_m']:.1f}",
+                         str(s["revolutions"]), _f(s["T_c"]["mean"] * 1e-3),
+                         _f(s["T_c"]["peak"] * 1e-3), _f(s["F_y"]["mean"] * 1e-3),
+                         _f(s.get("specific_energy_mj_m3", {}).get("mean"), "{:.2f}")])
+    parts.append(_table(["pass", "travel", "drum", "face [m]", "cutting rev.",
+                         "mean T_c [kN m]", "peak |T_c| [kN m]", "mean F_y [kN]",
+                         "specific energy [MJ/m^3]"], prow))
+    parts.append("<h2>Self-score against the simulator's truth</h2>")
+    parts.append(_score_html(doc.get("score")))
+    parts.append("<h2>How to read this</h2><p>Pick failures show as a step in the drum's "
+                 "once-per-revolution imbalance (odd drum orders; a healthy two-start drum "
+                 "has even orders only); out-of-seam cutting as a change in where on the "
+                 "drum the load acts (rock at the top or bottom of the drum) with the "
+                 "vertical force telling roof from floor. Thresholds are relative to each "
+                 "drum's own running baseline; see <code>docs/report.md</code>. Per-"
+                 "revolution statistics are in <code>revolutions.parquet</code>, everything "
+                 "else in <code>report.json</code>.</p>")
+    parts.append("</body></html>")
+    return "\n".join(parts)

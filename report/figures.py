@@ -1,0 +1,305 @@
+"""The report's figures, as PNG bytes (matplotlib, Agg backend, no display needed).
+
+- :func:`angle_figure`: forces against drum angle over many revolutions with the healthy
+  synchronous average (the paper's Fig. 9 in the drum-angle domain), and the average
+  after a lost pick when there is one;
+- :func:`face_figure`: torque, vertical force and specific energy along the face, per
+  pass, with the events marked;
+- :func:`timeline_figure`: the shift: face position against time with the passes, and
+  the events of each drum;
+- :func:`spectrum_figure`: drum-order spectrum before and after a pick failure;
+- :func:`evidence_figure`: the detectors' statistics against time with their thresholds.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .detect import Detections, ReportEvent
+from .inputs import Estimate
+from .passes import Pass, RevolutionRoles
+from .revolutions import FORCES_OF, Revolutions
+from .stats import RevolutionStats
+
+__all__ = ["angle_figure", "evidence_figure", "face_figure", "spectrum_figure",
+           "timeline_figure"]
+
+DRUM_COLOURS = {"left": "#1f77b4", "right": "#d62728"}
+CONTACT_COLOURS = {"roof": "#8c564b", "floor": "#2ca02c"}
+PICK_COLOUR = "#9467bd"
+_RC = {"font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "legend.fontsize": 9,
+       "xtick.labelsize": 9, "ytick.labelsize": 9, "axes.grid": True, "grid.alpha": 0.3}
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _png(fig: Any) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    _plt().close(fig)
+    return buf.getvalue()
+
+
+def _hours(t_ns: NDArray[np.int64] | int, t0_ns: int) -> Any:
+    return (np.asarray(t_ns, dtype=np.float64) - t0_ns) / 3.6e12
+
+
+def _minutes_or_hours(span_s: float) -> tuple[float, str]:
+    return (60.0, "min") if span_s < 2 * 3600 else (3600.0, "h")
+
+
+def angle_figure(est: Estimate, revs: Revolutions, roles: RevolutionRoles,
+                 event: ReportEvent | None, *, n_revs: int = 40) -> bytes:
+    """Forces of one drum against its angle over ``n_revs`` revolutions.
+
+    Grey: the single revolutions before the event (healthy); black: their synchronous
+    average; coloured: the average of the revolutions after a lost pick.
+    """
+    plt = _plt()
+    drum = revs.drum
+    names = FORCES_OF[drum]
+    theta = est.theta_left if drum == "left" else est.theta_right
+    ok = np.flatnonzero(roles.full_web)
+    if event is not None:
+        k = int(np.searchsorted(revs.t_start_ns, event.start_time_ns))
+        before = ok[ok < k - 1][-n_revs:]
+        after = ok[ok > k + 1][:n_revs] if event.kind == "pick_failure" else ok[:0]
+    else:
+        before = ok[len(ok) // 2:len(ok) // 2 + n_revs]
+        after = ok[:0]
+    bins = np.linspace(0.0, 2.0 * math.pi, 73)
+    centres = np.degrees(0.5 * (bins[1:] + bins[:-1]))
+    with plt.rc_context(_RC):
+        fig, axes = plt.subplots(3, 1, figsize=(9.5, 8.2), sharex=True)
+        for ax, q, unit, scale in zip(axes, ("T_c", "F_x", "F_y"), ("kN m", "kN", "kN"),
+                                      (1e-3, 1e-3, 1e-3), strict=True):
+            col = est.forces[names[q]]
+            for label, sel, colour in (("before", before, "k"), ("after", after, PICK_COLOUR)):
+                if sel.size == 0:
+                    continue
+                rows = np.concatenate([np.arange(revs.first[i], revs.last[i] + 1) for i in sel])
+                th = np.mod(theta[rows], 2.0 * math.pi)
+                y = col[rows] * scale
+                if label == "before":
+                    for i in sel[:n_revs]:
+                        rr = np.arange(revs.first[i], revs.last[i] + 1)
+                        tt = np.degrees(np.mod(theta[rr], 2.0 * math.pi))
+                        order = np.argsort(tt)
+                        ax.plot(tt[order], col[rr][order] * scale, color="0.75", lw=0.5,
+                                zorder=1)
+                idx = np.clip(np.digitize(th, bins) - 1, 0, len(centres) - 1)
+                sums = np.bincount(idx, weights=y, minlength=len(centres))
+                cnt = np.bincount(idx, minlength=len(centres))
+                avg = np.where(cnt > 0, sums / np.maximum(cnt, 1), np.nan)
+                text = (f"healthy average ({sel.size} rev.)" if label == "before"
+                        else f"after the lost pick ({sel.size} rev.)")
+                ax.plot(centres, avg, color=colour, lw=2.0, label=text, zorder=3)
+            ax.set_ylabel(f"{names[q]} [{unit}]")
+        axes[0].plot([], [], color="0.75", lw=0.8, label="single revolutions (healthy)")
+        axes[0].legend(loc="upper right", ncol=1, framealpha=0.9)
+        axes[-1].set_xlabel(f"drum angle theta_d{drum[0]} [deg]")
+        axes[-1].set_xlim(0, 360)
+        axes[-1].set_xticks(range(0, 361, 45))
+        title = f"{drum.capitalize()} drum: forces against drum angle"
+        if event is not None and event.kind == "pick_failure":
+            title += (f" before and after the lost pick (pick {event.extra['pick_index']}"
+                      f" at {math.degrees(float(event.extra['pick_angle_rad'])):.0f} deg)")
+        fig.suptitle(title, y=0.995)
+        fig.tight_layout()
+        return _png(fig)
+
+
+def _smooth(x: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    if x.size < n or n <= 1:
+        return x
+    k = np.ones(n) / n
+    return np.convolve(x, k, mode="same")
+
+
+def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
+                rstats: dict[str, RevolutionStats], passes: Sequence[Pass],
+                events: Sequence[ReportEvent]) -> bytes:
+    """Torque, vertical force and specific energy along the face, events marked."""
+    plt = _plt()
+    with plt.rc_context(_RC):
+        fig, axes = plt.subplots(3, 1, figsize=(10, 8.5), sharex=True)
+        styles = ["-", "--", ":", "-."]
+        for d, r in revs.items():
+            ro = roles[d]
+            for p in passes:
+                m = np.flatnonzero(ro.cutting & (ro.pass_index == p.index))
+                if m.size < 3:
+                    continue
+                ls = styles[p.index % len(styles)]
+                lab = f"{d} drum, pass {p.index + 1} ({'lead' if p.leading == d else 'trail'})"
+                x = r.face_m[m]
+                axes[0].plot(x, _smooth(np.abs(r.mean["T_c"][m]) / 1e3, 5), ls,
+                             color=DRUM_COLOURS[d], lw=1.0, label=lab)
+                axes[1].plot(x, _smooth(r.mean["F_y"][m] / 1e3, 5), ls, color=DRUM_COLOURS[d],
+                             lw=1.0)
+                axes[2].plot(x, _smooth(rstats[d].specific_energy_j_m3[m] / 1e6, 5), ls,
+                             color=DRUM_COLOURS[d], lw=1.0)
+        for e in events:
+            for ax in axes:
+                if e.kind == "out_of_seam":
+                    f1 = e.face_end_m if e.face_end_m is not None else e.face_start_m
+                    ax.axvspan(min(e.face_start_m, f1), max(e.face_start_m, f1), alpha=0.18,
+                               color=CONTACT_COLOURS[str(e.extra["contact"])], lw=0)
+                else:
+                    ax.axvline(e.face_start_m, color=PICK_COLOUR, lw=1.2, ls="-")
+        axes[0].set_ylabel("|T_c| mean per rev. [kN m]")
+        axes[1].set_ylabel("F_y mean per rev. [kN]")
+        axes[2].set_ylabel("specific energy [MJ/m^3]")
+        axes[2].set_xlabel("face position (odometry) [m]")
+        handles, labels = axes[0].get_legend_handles_labels()
+        from matplotlib.lines import Line2D
+        from matplotlib.patches import Patch
+
+        handles += [Patch(color=CONTACT_COLOURS["roof"], alpha=0.3, label="roof contact"),
+                    Patch(color=CONTACT_COLOURS["floor"], alpha=0.3, label="floor contact"),
+                    Line2D([], [], color=PICK_COLOUR, lw=1.2, label="pick failure")]
+        labels = [h.get_label() for h in handles]
+        fig.legend(handles, labels, loc="lower center", ncol=4, framealpha=0.9,
+                   bbox_to_anchor=(0.5, -0.01))
+        fig.suptitle("Loads along the face (5-revolution means) with the events", y=0.995)
+        fig.tight_layout(rect=(0, 0.07 + 0.015 * (len(labels) // 4), 1, 1))
+        return _png(fig)
+
+
+def timeline_figure(t_ns: NDArray[np.int64], face_m: NDArray[np.float64],
+                    passes: Sequence[Pass], events: Sequence[ReportEvent]) -> bytes:
+    """The shift: face position against time, passes and the events of each drum."""
+    plt = _plt()
+    t0 = int(t_ns[0])
+    span = (int(t_ns[-1]) - t0) * 1e-9
+    div, unit = _minutes_or_hours(span)
+    step = max(1, t_ns.shape[0] // 4000)
+    with plt.rc_context(_RC):
+        fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(10, 5.8), sharex=True,
+                                       gridspec_kw={"height_ratios": [2, 1.2]})
+        ts = (t_ns[::step] - t0) * 1e-9 / div
+        ax0.plot(ts, face_m[::step], color="0.2", lw=1.0, label="face position")
+        for p in passes:
+            a, b = (p.start_ns - t0) * 1e-9 / div, (p.end_ns - t0) * 1e-9 / div
+            ax0.axvspan(a, b, color=DRUM_COLOURS[p.leading], alpha=0.06, lw=0)
+            ax0.text(0.5 * (a + b), ax0.get_ylim()[1] if False else float(np.nanmax(face_m)),
+                     f"pass {p.index + 1}\n{p.leading} leads", ha="center", va="top",
+                     fontsize=8, color="0.3")
+        ax0.set_ylabel("face position (odometry) [m]")
+        lanes = {"left": 1.0, "right": 0.0}
+        for e in events:
+            y = lanes[e.drum]
+            a = (e.start_time_ns - t0) * 1e-9 / div
+            if e.kind == "out_of_seam":
+                end = e.end_time_ns if e.end_time_ns is not None else int(t_ns[-1])
+                b = (end - t0) * 1e-9 / div
+                ax1.barh(y, max(b - a, span / div * 0.003), left=a, height=0.5,
+                         color=CONTACT_COLOURS[str(e.extra["contact"])], alpha=0.85)
+            else:
+                ax1.plot([a], [y], marker="v", ms=10, color=PICK_COLOUR, ls="none")
+                ax1.annotate(f"pick {e.extra['pick_index']}", (a, y), xytext=(3, 8),
+                             textcoords="offset points", fontsize=8, color=PICK_COLOUR)
+        ax1.set_yticks([0, 1], ["right drum", "left drum"])
+        ax1.set_ylim(-0.6, 1.6)
+        ax1.set_xlabel(f"time from the start of the log [{unit}]")
+        from matplotlib.lines import Line2D
+        from matplotlib.patches import Patch
+
+        ax1.legend(handles=[Patch(color=CONTACT_COLOURS["roof"], label="roof contact"),
+                            Patch(color=CONTACT_COLOURS["floor"], label="floor contact"),
+                            Line2D([], [], marker="v", color=PICK_COLOUR, ls="none",
+                                   label="pick failure (onset)")],
+                   loc="upper center", bbox_to_anchor=(0.5, -0.35), ncol=3, framealpha=0.9)
+        ax0.set_title("Shift timeline: where the machine was and what the report found")
+        fig.tight_layout()
+        return _png(fig)
+
+
+def spectrum_figure(revs: Revolutions, roles: RevolutionRoles, event: ReportEvent,
+                    *, n_revs: int = 60, n_orders: int = 6) -> bytes:
+    """Drum-order amplitudes (synchronous averages) before and after a lost pick."""
+    plt = _plt()
+    ok = np.flatnonzero(roles.full_web)
+    k = int(np.searchsorted(revs.t_start_ns, event.start_time_ns))
+    before = ok[ok < k - 1][-n_revs:]
+    after = ok[ok > k + 1][:n_revs]
+    orders = np.arange(1, n_orders + 1)
+    with plt.rc_context(_RC):
+        fig, axes = plt.subplots(1, 3, figsize=(11, 3.8), sharey=True)
+        for ax, q in zip(axes, ("T_c", "F_x", "F_y"), strict=True):
+            for sel, off, colour, label in ((before, -0.2, "0.35", "before"),
+                                            (after, 0.2, PICK_COLOUR, "after")):
+                if sel.size == 0:
+                    continue
+                c = revs.coef[q][sel].mean(axis=0)
+                ref = float(np.mean(np.abs(revs.mean["T_c"][sel])))
+                scale = 100.0 / ref * (0.9 if q != "T_c" else 1.0)
+                ax.bar(orders + off, np.abs(c[1:n_orders + 1]) * scale, width=0.4,
+                       color=colour, label=f"{label} ({sel.size} rev.)")
+            ax.set_xticks(orders)
+            ax.set_xlabel("drum order (multiple of drum speed)")
+            name = FORCES_OF[revs.drum][q]
+            ax.set_title(name)
+        axes[0].set_ylabel("amplitude [% of mean |T_c| / R]")
+        axes[0].legend(loc="upper right")
+        fig.suptitle(f"{revs.drum.capitalize()} drum: drum-order spectrum before and after "
+                     f"the lost pick (pick {event.extra['pick_index']}); "
+                     "odd orders = broken lacing symmetry", y=1.02)
+        fig.tight_layout()
+        return _png(fig)
+
+
+def evidence_figure(revs: dict[str, Revolutions], det: Detections, on_score: float,
+                    t0_ns: int) -> bytes:
+    """Imbalance and out-of-seam score of each drum against time, events marked."""
+    plt = _plt()
+    span = max((float(r.t_end_ns[-1] - t0_ns) * 1e-9 for r in revs.values() if r.n),
+               default=1.0)
+    div, unit = _minutes_or_hours(span)
+    with plt.rc_context(_RC):
+        fig, axes = plt.subplots(2, 1, figsize=(10, 6.2), sharex=True)
+        for d, r in revs.items():
+            t = (r.t_mid_ns - t0_ns) * 1e-9 / div
+            z = det.imbalance[d]
+            m = det.pick_usable[d] & np.isfinite(z)
+            axes[0].plot(t[m], _smooth(np.abs(z[m]) * 100.0, 9), ".", ms=1.5,
+                         color=DRUM_COLOURS[d], label=f"{d} drum")
+            s = det.seam_score[d]
+            ms = np.isfinite(s)
+            axes[1].plot(t[ms], s[ms], lw=0.7, color=DRUM_COLOURS[d], label=f"{d} drum")
+        for e in det.events:
+            a = (e.start_time_ns - t0_ns) * 1e-9 / div
+            if e.kind == "pick_failure":
+                axes[0].axvline(a, color=PICK_COLOUR, lw=1.0)
+            else:
+                end = e.end_time_ns if e.end_time_ns is not None else e.start_time_ns
+                axes[1].axvspan(a, (end - t0_ns) * 1e-9 / div, alpha=0.2,
+                                color=CONTACT_COLOURS[str(e.extra["contact"])], lw=0)
+        axes[0].set_ylabel("imbalance |z| (9-rev. mean)\n[% of the web]")
+        axes[0].axhline(100.0 / 16.0, color="0.5", ls=":", lw=1.0)
+        axes[0].text(0.0, 100.0 / 16.0, " one vane pick", va="bottom", fontsize=8, color="0.4",
+                     transform=axes[0].get_yaxis_transform())
+        axes[0].legend(loc="upper left", markerscale=6)
+        axes[0].set_title("Detector evidence: pick imbalance (top) and out-of-seam score "
+                          "(bottom)")
+        axes[1].axhline(on_score, color="k", ls="--", lw=1.0)
+        axes[1].text(0.0, on_score, " threshold", va="bottom", fontsize=8,
+                     transform=axes[1].get_yaxis_transform())
+        axes[1].set_ylabel("out-of-seam score\n[baseline scale units]")
+        axes[1].set_yscale("symlog", linthresh=10.0)
+        axes[1].set_xlabel(f"time from the start of the log [{unit}]")
+        fig.tight_layout()
+        return _png(fig)

@@ -1,0 +1,138 @@
+"""Passes, drum roles and which revolutions count as cutting, from the face position alone.
+
+A pass is a run of travel in one direction along the face (the machine reverses at the
+gate ends); the drum at the front in the travel direction leads (ranged to the roof),
+the other trails (at the floor). A pass may start with a sump-in: the machine runs at
+reduced speed along the snake while the web engagement tapers in, so the leading drum
+cuts the full web only once the machine reaches cutting speed and the trailing drum one
+drum spacing later (it follows the snake at that distance). Only full-web revolutions
+feed the pick-failure detector: a drum that cuts a part of the web shows only the lost
+picks of the lines it engages.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from model.params import ShearerParams
+
+from .revolutions import Revolutions
+
+__all__ = ["Pass", "RevolutionRoles", "find_passes", "roles_of"]
+
+#: Haulage speed below which the machine counts as stopped, over the cutting speed [-].
+STOPPED_FRACTION = 0.2
+#: A sump-in: slower than this share of the cutting speed ...
+SUMP_FRACTION = 0.7
+#: ... for longer than this at the start of a pass [s].
+SUMP_MIN_S = 20.0
+#: A drum cuts when its mean torque exceeds this share of the rated drum torque [-].
+CUTTING_TORQUE_FRACTION = 0.15
+
+
+@dataclass(frozen=True, slots=True)
+class Pass:
+    """One run along the face in one direction."""
+
+    index: int
+    direction: int            # +1 towards +x (right drum leads), -1 back
+    start_ns: int
+    end_ns: int
+    face_start_m: float
+    face_end_m: float
+    full_web_face_m: float    # face position where the leading drum cuts the full web
+
+    @property
+    def leading(self) -> str:
+        return "right" if self.direction > 0 else "left"
+
+    @property
+    def trailing(self) -> str:
+        return "left" if self.direction > 0 else "right"
+
+
+@dataclass(frozen=True, slots=True)
+class RevolutionRoles:
+    """Per revolution of one drum (arrays ``(n,)``)."""
+
+    pass_index: NDArray[np.int64]   # -1 outside any pass
+    direction: NDArray[np.int64]    # +1 / -1, 0 while stopped
+    leading: NDArray[np.bool_]
+    cutting: NDArray[np.bool_]      # valid turn, moving, loaded
+    full_web: NDArray[np.bool_]     # cutting and past the sump-in
+
+
+def drum_spacing_m(params: ShearerParams) -> float:
+    """Distance between the drum axes along the face, upper bound ``2 (P + L_r)`` [m]."""
+    return 2.0 * (params.chassis.P + params.arm.L_r)
+
+
+def rated_drum_torque(params: ShearerParams) -> float:
+    """Rated cutter motor torque at the drum: rated power over nominal drum speed [N m]."""
+    return params.cutter_motor.rated_power / params.drum.speed
+
+
+def find_passes(t_ns: NDArray[np.int64], face_m: NDArray[np.float64],
+                params: ShearerParams) -> list[Pass]:
+    """Split the shift into passes from the face position (odometry) of the estimate."""
+    if t_ns.shape[0] < 2:
+        return []
+    v_cut = params.haulage.cut_speed
+    # Speed over 1 s windows (odometry is smooth; its derivative per sample is noisy).
+    step_s = float(np.median(np.diff(t_ns))) * 1e-9
+    w = max(1, round(1.0 / step_s))
+    v = np.zeros_like(face_m)
+    if face_m.shape[0] > w:
+        v[w:] = (face_m[w:] - face_m[:-w]) / (w * step_s)
+        v[:w] = v[w]
+    moving = np.abs(v) > STOPPED_FRACTION * v_cut
+    sign = np.sign(v).astype(np.int64) * moving
+    idx = np.flatnonzero(moving)
+    passes: list[Pass] = []
+    if idx.size == 0:
+        return passes
+    # A pass ends where the direction of travel reverses.
+    flips = np.flatnonzero(np.diff(sign[idx]) != 0)
+    bounds = np.concatenate(([0], flips + 1, [idx.size]))
+    for k in range(bounds.size - 1):
+        a, b = idx[bounds[k]], idx[bounds[k + 1] - 1]
+        direction = int(sign[a])
+        seg_v = np.abs(v[a:b + 1])
+        slow = seg_v < SUMP_FRACTION * v_cut
+        # The sump-in: from the pass start until the machine first reaches cutting speed.
+        first_fast = int(np.argmax(~slow)) if (~slow).any() else seg_v.size - 1
+        sump_s = (t_ns[a + first_fast] - t_ns[a]) * 1e-9
+        full_web = float(face_m[a + first_fast]) if sump_s > SUMP_MIN_S else float(face_m[a])
+        passes.append(Pass(len(passes), direction, int(t_ns[a]), int(t_ns[b]),
+                           float(face_m[a]), float(face_m[b]), full_web))
+    return passes
+
+
+def roles_of(revs: Revolutions, passes: list[Pass], params: ShearerParams) -> RevolutionRoles:
+    """The role of each revolution of a drum and whether it cuts the full web."""
+    n = revs.n
+    t = revs.t_mid_ns
+    pass_index = np.full(n, -1, dtype=np.int64)
+    direction = np.zeros(n, dtype=np.int64)
+    full_web = np.zeros(n, dtype=bool)
+    spacing = drum_spacing_m(params)
+    for p in passes:
+        m = (t >= p.start_ns) & (t <= p.end_ns)
+        pass_index[m] = p.index
+        direction[m] = p.direction
+        lead = (p.direction > 0) == (revs.drum == "right")
+        start = p.full_web_face_m
+        if not lead and p.full_web_face_m != p.face_start_m:
+            start = p.full_web_face_m + p.direction * spacing
+        full_web[m] = p.direction * (revs.face_m[m] - start) >= 0.0
+    v_cut = params.haulage.cut_speed
+    moving = (np.sign(revs.haul_m_s) == direction) & (
+        np.abs(revs.haul_m_s) > STOPPED_FRACTION * v_cut)
+    loaded = np.abs(revs.mean["T_c"]) > CUTTING_TORQUE_FRACTION * rated_drum_torque(params)
+    cutting = revs.valid & moving & loaded & (direction != 0)
+    leading = (direction > 0) == (revs.drum == "right")
+    return RevolutionRoles(pass_index, direction, leading & (direction != 0), cutting,
+                           cutting & full_web)

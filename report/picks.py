@@ -1,0 +1,430 @@
+r"""Pick-failure detection: steps in a drum's once-per-revolution imbalance.
+
+A healthy two-start drum loads only even drum orders; a lost pick breaks the lacing's
+two-fold symmetry and adds a once-per-revolution component (physics.md "Faults with
+known signatures", domain-facts 4.1). :mod:`report.signature` turns each full-web
+revolution's order-1 coefficients into the drum's imbalance
+:math:`z_n = \sum_{\text{lost}} (s_j/w)\,e^{i\varphi_j}` + noise, whatever the drum's
+role; a lost pick is a step of :math:`(s_j/w)\,e^{i\varphi_j}` in it that stays.
+
+Detection is a generalised likelihood ratio test for a step in the mean of a complex
+series (Willsky and Jones 1976; Basseville and Nikiforov 1993, sec. 2.4), run causally
+over the revolutions: for every revolution ``n`` and window ``m`` of the last ``m``
+revolutions against the (at most :attr:`PickSettings.baseline_revs`) revolutions before
+them since the last step,
+
+.. math::
+    \Lambda_{n,m} = \frac{|\bar z_{post} - \bar z_{pre}|^2}
+                         {\sigma^2 (1/m + 1/n_{pre})},
+
+which is exponentially distributed with mean 1 when nothing changed (complex Gaussian
+noise of variance :math:`\sigma^2 = E|z - \bar z|^2`, estimated robustly from successive
+differences). An alarm needs :math:`\Lambda > h` *and* a step of at least
+:attr:`PickSettings.min_step` (a third of the smallest pick's share). The threshold is
+relative to the drum's own noise; the baseline is the drum's own level since its last
+step, so a drum that lost picks earlier keeps being watched for the next one. After an
+alarm the change point is the maximum-likelihood split, the step is re-estimated with
+:attr:`PickSettings.refine_revs` revolutions after it (the report is offline) and the
+detector re-arms on the new level.
+
+References
+----------
+Willsky, A. S., Jones, H. L., "A generalized likelihood ratio approach to the detection
+and estimation of jumps in linear systems", IEEE Trans. Autom. Control 21(1), 108-112
+(1976). Basseville, M., Nikiforov, I. V., *Detection of Abrupt Changes*, Prentice Hall
+(1993).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from model.params import ShearerParams
+
+from .passes import RevolutionRoles
+from .revolutions import Revolutions
+from .signature import ANGLE_SD_RAD, LacingPicks, feed_coupling, templates
+
+__all__ = ["PickFailure", "PickSettings", "detect_pick_failures", "imbalance"]
+
+ComplexArray = NDArray[np.complex128]
+
+
+@dataclass(frozen=True, slots=True)
+class PickSettings:
+    """Thresholds of the pick-failure detector (chosen on tuning seeds; docs/report.md)."""
+
+    #: GLR threshold h: the false-alarm probability of one test is exp(-h).
+    glr_threshold: float = 22.0
+    #: Smallest step that counts [share of the web]; the smallest pick (end ring) is
+    #: 1/64 = 0.0156.
+    min_step: float = 0.006
+    #: Post-change windows tried [revolutions].
+    windows: tuple[int, ...] = (2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96)
+    #: Longest baseline before a change [revolutions].
+    baseline_revs: int = 150
+    #: Fewest baseline revolutions before the detector arms [revolutions].
+    min_baseline_revs: int = 12
+    #: Revolutions after the change point used to estimate the step [revolutions].
+    refine_revs: int = 60
+    #: Systematic relative error of the step amplitude (templates) [-].
+    amplitude_sd: float = 0.2
+    #: A step must keep this share of the threshold once re-estimated with the
+    #: revolutions after it (confirmation) [-].
+    confirm_fraction: float = 0.5
+    #: Uncertainty of the imbalance level across a change of drum role (templates of
+    #: the leading and trailing drum differ) [share of the level].
+    role_change_sd: float = 0.25
+    #: Imbalance a healthy drum may show (pick-to-pick differences, estimator bias)
+    #: [share of the web].
+    healthy_sd: float = 0.004
+
+    def __post_init__(self) -> None:
+        if self.glr_threshold <= 0 or self.min_step < 0 or not self.windows:
+            raise ValueError("glr_threshold > 0, min_step >= 0 and some windows are needed")
+
+
+@dataclass(slots=True)
+class PickFailure:
+    """One detected lost pick (indices refer to the drum's revolutions)."""
+
+    drum: str
+    onset_rev: int
+    detect_rev: int
+    step: complex
+    glr: float
+    sigma_step: float
+    confidence: float
+    pick_index: int
+    pick_index_probability: float
+    candidates: list[tuple[int, float]] = field(default_factory=list)
+
+    @property
+    def angle_rad(self) -> float:
+        return float(np.mod(np.angle(self.step), 2.0 * math.pi))
+
+    @property
+    def share(self) -> float:
+        return float(abs(self.step))
+
+
+def imbalance(revs: Revolutions, roles: RevolutionRoles,
+              params: ShearerParams) -> ComplexArray:
+    r"""The drum's imbalance :math:`z_n` per revolution (NaN where it does not cut).
+
+    .. math::
+        z_n = \frac{c_1^{T}/\bar T_c - \beta\, c_1^{v}/\bar v}{S_1^{T}},
+
+    the torque's order-1 coefficient over the mean torque, less what the drum axis's
+    own once-per-revolution wobble along the face puts there (``c^v``, the coefficients
+    of the axis speed ``v``; :func:`report.signature.feed_coupling`), divided by the
+    template of the drum's role (:mod:`report.signature`). The torque is the estimate's
+    best-determined load (the drive torque measures it nearly directly) and its template
+    does not depend on the radial force ratio, which grows with wear.
+    """
+    z = np.full(revs.n, complex(np.nan, np.nan))
+    T = revs.mean["T_c"]
+    c1 = revs.coef["T_c"][:, 1]
+    wobble = np.zeros(revs.n, dtype=complex)
+    if "v" in revs.coef:
+        v_mean = revs.mean["v"]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            wobble = np.where(np.abs(v_mean) > 1e-3, revs.coef["v"][:, 1] / v_mean, 0.0)
+    for direction in (1, -1):
+        for lead in (True, False):
+            m = roles.cutting & (roles.direction == direction) & (roles.leading == lead)
+            if not m.any():
+                continue
+            S = templates(params, drum=revs.drum, direction=float(direction),
+                          leading=lead, n_orders=1).T_c[1]
+            b = feed_coupling(params, drum=revs.drum, direction=float(direction),
+                              leading=lead)
+            z[m] = (c1[m] / T[m] - b * wobble[m]) / S
+    return z
+
+
+def _noise_var(z: ComplexArray) -> float:
+    """Robust :math:`E|z - \bar z|^2` from successive differences (median, Gaussian)."""
+    d = np.abs(np.diff(z)) ** 2
+    if d.size < 4:
+        return 1.0
+    # |z_n - z_(n-1)|^2 is 2 sigma^2 Exp(1) for white noise: median 2 sigma^2 ln 2.
+    return float(np.median(d) / (2.0 * math.log(2.0)))
+
+
+#: Quantile of the two-sample statistic used for the variance (robust to steps).
+_KAPPA_QUANTILE = 0.3
+#: Largest variance inflation allowed (a guard for short logs).
+_KAPPA_MAX = 4.0
+
+
+def _inflation(C: ComplexArray, var: float, scales: NDArray[np.int64]) -> NDArray[np.float64]:
+    """How much more an m-revolution mean wanders than white noise would (1 to 4).
+
+    The two-sample (Allan) variance at scale ``m``:
+    :math:`|\bar z_{[n, n+m)} - \bar z_{[n-m, n)}|^2` is :math:`V_m` Exp(1) distributed,
+    with :math:`V_m = 2\\sigma^2/m` for white noise; slow changes of the cutting conditions
+    make it larger at long scales. :math:`V_m` comes from the 30 % quantile (positions
+    straddling a real step only add large values) and only from scales that fit eight
+    times into the series.
+    """
+    n = C.shape[0] - 1
+    out = np.ones(scales.shape[0])
+    q = -math.log(1.0 - _KAPPA_QUANTILE)
+    for i, m in enumerate(scales):
+        if n < 8 * m:
+            out[i] = out[i - 1] if i else 1.0
+            continue
+        a = np.arange(m, n - m + 1)
+        d = (C[a + m] - C[a]) / m - (C[a] - C[a - m]) / m
+        v = float(np.quantile(np.abs(d) ** 2, _KAPPA_QUANTILE) / q)
+        out[i] = min(max(1.0, v / (2.0 * var / m)), _KAPPA_MAX)
+    return np.maximum.accumulate(out)
+
+
+class _Kappa:
+    """Variance inflation by averaging length, interpolated between the scales."""
+
+    def __init__(self, C: ComplexArray, var: float, st: PickSettings) -> None:
+        self.scales = np.unique(np.array([*st.windows, st.baseline_revs], dtype=np.int64))
+        self.values = _inflation(C, var, self.scales)
+
+    def __call__(self, m: int | NDArray[np.int64]) -> NDArray[np.float64]:
+        return np.asarray(np.interp(m, self.scales, self.values), dtype=np.float64)
+
+
+def _first_alarm(C: ComplexArray, s: int, n_tot: int, var: float, st: PickSettings,
+                 kappa: _Kappa, n0: int = 0) -> tuple[int, float] | None:
+    """First revolution ``n >= max(s, n0)`` where some window alarms; ``(n, Lambda)``.
+
+    ``s`` starts the current level (the baseline never reaches before it), ``n_tot``
+    ends the segment.
+    """
+    best_n = n_tot
+    best_lam = 0.0
+    n = np.arange(max(s, n0), n_tot)
+    for m in st.windows:
+        hi = n + 1 - m
+        lo = np.maximum(s, hi - st.baseline_revs)
+        npre = hi - lo
+        ok = npre >= st.min_baseline_revs
+        if not ok.any():
+            continue
+        nn, hh, ll, npp = n[ok], hi[ok], lo[ok], npre[ok]
+        post = (C[nn + 1] - C[hh]) / m
+        pre = (C[hh] - C[ll]) / npp
+        d = post - pre
+        lam = np.abs(d) ** 2 / (var * (kappa(m) / m + kappa(npp) / npp))
+        hit = np.flatnonzero((lam > st.glr_threshold) & (np.abs(d) > st.min_step))
+        if hit.size and nn[hit[0]] < best_n:
+            best_n = int(nn[hit[0]])
+            best_lam = float(lam[hit[0]])
+    return None if best_n >= n_tot else (best_n, best_lam)
+
+
+def _change_point(z: ComplexArray, s: int, n_alarm: int, st: PickSettings) -> int:
+    """Maximum-likelihood split of ``z[s .. n_alarm]`` into a baseline and a new level."""
+    k_lo = max(s + st.min_baseline_revs, n_alarm - max(st.windows) + 1)
+    best_k, best = n_alarm, -1.0
+    for k in range(k_lo, n_alarm + 1):
+        pre = z[max(s, k - st.baseline_revs):k]
+        post = z[k:n_alarm + 1]
+        score = abs(post.mean() - pre.mean()) ** 2 / (1.0 / post.size + 1.0 / pre.size)
+        if score > best:
+            best_k, best = k, score
+    return best_k
+
+
+@dataclass(slots=True)
+class _Step:
+    onset: int          # index into the usable series
+    detect: int
+    step: complex
+    var: float
+
+
+def _segment_steps(C: ComplexArray, x: ComplexArray, a: int, b: int, var: float,
+                   kappa: _Kappa, st: PickSettings) -> list[_Step]:
+    """Confirmed steps inside one segment ``x[a:b]`` (one pass: one drum role)."""
+    out: list[_Step] = []
+    s, n0 = a, a
+    while True:
+        alarm = _first_alarm(C, s, b, var, st, kappa, n0)
+        if alarm is None:
+            return out
+        n_alarm, _ = alarm
+        k = _change_point(x, s, n_alarm, st)
+        nxt = _first_alarm(C, k + 1, b, var, st, kappa)
+        end = b if nxt is None else _change_point(x, k + 1, nxt[0], st)
+        pre = x[max(s, k - st.baseline_revs):k]
+        # Skip revolution k: the pick was lost during it, so it holds part of each level.
+        post = x[k + 1:max(k + 2, min(end, k + 1 + st.refine_revs))]
+        if pre.size == 0 or post.size == 0:
+            return out
+        step = complex(post.mean() - pre.mean())
+        v = var * (float(kappa(post.size)) / post.size + float(kappa(pre.size)) / pre.size)
+        # Confirmed with the revolutions after the alarm (the report is offline): a
+        # transient that does not stay is no lost pick.
+        if abs(step) ** 2 / v < st.confirm_fraction * st.glr_threshold or \
+                abs(step) < st.min_step:
+            n0 = n_alarm + 1
+            continue
+        out.append(_Step(k, n_alarm, step, v))
+        s, n0 = k + 1, k + 1
+
+
+def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
+                         segment: NDArray[np.int64], drum: str, picks: LacingPicks, *,
+                         settings: PickSettings | None = None,
+                         ) -> tuple[list[PickFailure], float]:
+    """Detect lost picks of one drum.
+
+    The usable revolutions split into segments, one per pass (the drum's role changes
+    at every pass, and with it the template). Within a segment the GLR detector looks
+    for steps. Where a segment starts, its first level is compared with the level the
+    previous segment ended on (with :attr:`PickSettings.role_change_sd` of that level
+    as the uncertainty the change of role adds) or, for the first segment, with zero:
+    a healthy drum, so a drum that lost picks before it first cut the full web is found
+    too.
+
+    Parameters
+    ----------
+    z : (n,) complex
+        Imbalance per revolution (:func:`imbalance`).
+    usable : (n,) bool
+        Revolutions the detector may use (full web, steady, not in an out-of-seam
+        episode).
+    segment : (n,) int
+        Pass index of every revolution.
+    drum : str
+    picks : LacingPicks
+        The drum's lacing, for the matching pick.
+
+    Returns
+    -------
+    events, sigma
+        The detections in time order and the imbalance noise per revolution.
+    """
+    st = settings or PickSettings()
+    idx = np.flatnonzero(usable & np.isfinite(z))
+    x = z[idx]
+    seg = segment[idx]
+    n_tot = x.shape[0]
+    var = _noise_var(x)
+    sigma = math.sqrt(var)
+    events: list[PickFailure] = []
+    if n_tot < st.min_baseline_revs + 2:
+        return events, sigma
+    C = np.concatenate(([0.0 + 0.0j], np.cumsum(x)))
+    kappa = _Kappa(C, var, st)
+    n_tests = max(1.0, float(n_tot * len(st.windows)))
+    lost: set[int] = set()
+    cuts = np.concatenate(([0], np.flatnonzero(np.diff(seg) != 0) + 1, [n_tot]))
+    level, level_var = 0.0 + 0.0j, 0.0
+    first = True
+    for a_raw, b_raw in itertools.pairwise(cuts):
+        a, b = int(a_raw), int(b_raw)
+        steps = _segment_steps(C, x, a, b, var, kappa, st)
+        head_end = min(steps[0].onset if steps else b, a + st.refine_revs)
+        head = x[a:head_end]
+        if head.size >= st.min_baseline_revs:
+            sys_var = (st.role_change_sd * abs(level)) ** 2 + st.healthy_sd ** 2 * first
+            d = complex(head.mean() - level)
+            m = np.arange(1, head.size + 1)
+            v_m = var * kappa(m) / m + level_var + sys_var
+            lam_m = np.abs(np.cumsum(head) / m - level) ** 2 / v_m
+            v = float(v_m[-1])
+            if abs(d) ** 2 / v > st.glr_threshold and abs(d) > st.min_step:
+                hit = np.flatnonzero((lam_m > st.glr_threshold) & (m >= 2))
+                det = a + (int(hit[0]) if hit.size else head.size - 1)
+                events += _events(drum, int(idx[a]), int(idx[det]), d, v, picks, lost,
+                                  n_tests, st)
+        for stp in steps:
+            events += _events(drum, int(idx[stp.onset]), int(idx[stp.detect]), stp.step,
+                              stp.var, picks, lost, n_tests, st)
+        last = steps[-1].onset + 1 if steps else a
+        tail = x[max(last, b - st.refine_revs):b]
+        if tail.size:
+            level = complex(tail.mean())
+            level_var = var * float(kappa(tail.size)) / tail.size
+            first = False
+    events.sort(key=lambda e: e.onset_rev)
+    return events, sigma
+
+
+def _events(drum: str, onset: int, detect: int, step: complex, var_step: float,
+            picks: LacingPicks, lost: set[int], n_tests: float,
+            st: PickSettings) -> list[PickFailure]:
+    """The lost picks that explain ``step`` (one, or up to three lost together)."""
+    lam = abs(step) ** 2 / var_step
+    # One minus the Bonferroni bound of the chance that noise alone gave this step.
+    confidence = max(0.0, 1.0 - n_tests * math.exp(-min(lam, 700.0)))
+    out = []
+    for best, prob, cands, part in _match(step, var_step, picks, lost, st):
+        lost.add(best)
+        out.append(PickFailure(drum, onset, detect, part, lam, math.sqrt(var_step),
+                               confidence, best, prob, cands))
+    return out
+
+
+def _match(step: complex, var_step: float, picks: LacingPicks, lost: set[int],
+           st: PickSettings) -> list[tuple[int, float, list[tuple[int, float]], complex]]:
+    """The picks whose loss best explains ``step``.
+
+    Each candidate ``j`` predicts :math:`(s_j/w) e^{i\\varphi_j}`; the step's variance adds
+    the templates' systematic angle and amplitude errors. One pick unless the step is
+    too large for one (residual beyond three standard deviations): then the most likely
+    pair, then triple (picks lost during one stop or sump-in). For each pick: index,
+    posterior probability among the candidates, the three most likely candidates and
+    its share of the step.
+    """
+    pred = picks.share * np.exp(1j * picks.angle_rad)
+    sys_var = (picks.share * ANGLE_SD_RAD) ** 2 + (picks.share * st.amplitude_sd) ** 2
+    avail = np.array([j not in lost for j in range(picks.n)])
+    if not avail.any():
+        avail[:] = True
+    cand = np.flatnonzero(avail)
+
+    def posterior(target: complex, var: float) -> tuple[int, float, list[tuple[int, float]]]:
+        v = var + sys_var[cand]
+        logl = -np.abs(target - pred[cand]) ** 2 / v - np.log(v)
+        p = np.exp(logl - logl.max())
+        p /= p.sum()
+        order = np.argsort(-p)
+        cands = [(int(cand[j]), float(p[j])) for j in order[:3] if p[j] > 0.01]
+        return int(cand[order[0]]), float(p[order[0]]), cands
+
+    best1 = posterior(step, var_step)
+    j1 = best1[0]
+    tol = 9.0  # chi^2_2 / 2 beyond three standard deviations
+    if abs(step - pred[j1]) ** 2 / (var_step + sys_var[j1]) <= tol or cand.size < 2:
+        return [(*best1, step)]
+    # Pairs, then triples, of the available picks: the combination with the least
+    # normalised residual.
+    best_combo: tuple[int, ...] = (j1,)
+    best_r = abs(step - pred[j1]) ** 2 / (var_step + sys_var[j1])
+    for k in (2, 3):
+        combos = _combinations(cand, k)
+        tot = pred[combos].sum(axis=1)
+        vv = var_step + sys_var[combos].sum(axis=1)
+        r = np.abs(step - tot) ** 2 / vv
+        i = int(np.argmin(r))
+        if r[i] < best_r:
+            best_combo, best_r = tuple(int(j) for j in combos[i]), float(r[i])
+        if best_r <= tol:
+            break
+    out = []
+    for j in best_combo:
+        rest = step - sum(pred[q] for q in best_combo if q != j)
+        idx, prob, cands = posterior(complex(rest), var_step)
+        out.append((j, prob if idx == j else 1.0 / len(cand), cands, complex(pred[j])))
+    return out
+
+
+def _combinations(cand: NDArray[np.int64], k: int) -> NDArray[np.int64]:
+    return np.array(list(itertools.combinations(cand.tolist(), k)), dtype=np.int64)

@@ -1,0 +1,256 @@
+r"""Out-of-seam detection: where a drum cuts roof or floor rock.
+
+Rock in a drum raises its load only where the picks reach the rock, near the top (roof)
+or the bottom (floor) of the drum (domain-facts 2.4): the extra load is phase-locked to
+the drum angle at which the picks pass the rock. What shows it, independent of how hard
+the coal is, is where on the drum the load acts: the mean force of a revolution over its
+mean tangential load,
+
+.. math::
+    x = \frac{d\,\bar F_x}{\bar L}, \qquad y = \frac{\bar F_y}{\bar L}, \qquad
+    \bar L = \frac{|\bar T_c|}{R},
+
+(``d`` the travel direction, so ``x`` is the share pushing back against the travel). In
+coal they depend on the lacing and the drum's role only: harder or softer coal scales
+every pick's force and leaves them unchanged. A pick at drum angle :math:`\psi` pushes,
+per unit tangential force, :math:`(x, y) = (-\sigma_e\sin\psi + r_n\cos\psi,\;
+-\sigma_e\cos\psi - r_n\sin\psi)` (:math:`\sigma_e = \sigma d`, -1 for the leading drum,
++1 for the trailing one; angles in the frame where the travel is +x). Rock near the top
+(:math:`\psi \approx 75^\circ`, leading drum) pushes :math:`(1.15, -0.42)` and rock near
+the bottom (:math:`\psi \approx -75^\circ`, trailing drum) :math:`(1.15, +0.42)` with
+:math:`r_n` = 0.7 in rock, against about :math:`(0.41, 0.76)` and :math:`(0.72, -0.65)`
+for coal; so rock moves ``x`` up, and ``y`` down for the roof, up for the floor: the
+sign of the change in vertical force tells roof from floor (physics.md).
+
+The detector compares each cutting revolution's :math:`(x, y)` with the drum role's
+running baseline: the median of the last :attr:`SeamSettings.baseline_revs` clean
+revolutions of that role, a guard of :attr:`SeamSettings.guard_revs` before it, scaled by
+their median absolute deviation (floored at :attr:`SeamSettings.min_scale`). The score
+:math:`s = \sqrt{a^2 + v^2}` (``a``, ``v`` the standardised changes of ``x``, ``y``,
+counted only when ``a`` > 0), smoothed over :attr:`SeamSettings.smooth_revs`
+revolutions, switches an episode on above :attr:`SeamSettings.on_score` and off after
+:attr:`SeamSettings.off_revs` revolutions below :attr:`SeamSettings.off_score`
+(hysteresis); its start and end are the first and last revolutions above the lower
+threshold. Revolutions in an episode never enter the baseline.
+
+The severity is the rock's share of the drum's load, :math:`\rho` in
+:math:`(x, y) = (b + \rho r)/(1 + \rho)` (``b`` the baseline, ``r`` the rock direction
+above), largest over the episode; with :math:`\rho = (\delta/D_c)(K_{rock}/K_{coal} - 1)`
+(domain-facts 2.4, :math:`D_c` the height the drum cuts) it corresponds to a depth.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from model.params import ShearerParams
+
+from .passes import RevolutionRoles
+from .revolutions import Revolutions
+
+__all__ = ["SeamEpisode", "SeamFeatures", "SeamSettings", "detect_out_of_seam",
+           "seam_features"]
+
+#: Radial over tangential pick force in rock (the simulator's [cutting].r_n_rock is the
+#: same figure; a machine file may lack it, so the detector keeps its own).
+R_N_ROCK = 0.7
+#: Drum angle from the travel direction at which rock is met [rad] (top or bottom).
+CONTACT_ANGLE_RAD = math.radians(75.0)
+
+
+@dataclass(frozen=True, slots=True)
+class SeamSettings:
+    """Thresholds of the out-of-seam detector (chosen on tuning seeds; docs/report.md)."""
+
+    baseline_revs: int = 60
+    guard_revs: int = 6
+    min_baseline_revs: int = 15
+    min_scale: float = 0.006
+    smooth_revs: int = 3
+    on_score: float = 7.0
+    off_score: float = 3.0
+    off_revs: int = 3
+    #: A stop without cutting for longer than this ends an episode [s].
+    max_gap_s: float = 8.0
+    min_revs: int = 2
+
+
+@dataclass(frozen=True, slots=True)
+class SeamFeatures:
+    """Per revolution of one drum: load-direction ratios and the load itself."""
+
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    load_n: NDArray[np.float64]
+
+
+@dataclass(slots=True)
+class SeamEpisode:
+    """One detected out-of-seam episode (revolution indices of the drum)."""
+
+    drum: str
+    contact: str
+    first_rev: int
+    last_rev: int
+    open_end: bool
+    peak_score: float
+    severity: float
+    load_rise: float
+    dx: float
+    dy: float
+    confidence: float
+
+
+def seam_features(revs: Revolutions, roles: RevolutionRoles,
+                  params: ShearerParams) -> SeamFeatures:
+    R = params.drum.radius
+    L = np.abs(revs.mean["T_c"]) / R
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = np.where(L > 0, roles.direction * revs.mean["F_x"] / L, np.nan)
+        y = np.where(L > 0, revs.mean["F_y"] / L, np.nan)
+    return SeamFeatures(x, y, L)
+
+
+def rock_direction(leading: bool, contact: str) -> tuple[float, float]:
+    """(x, y) per unit tangential load of a pick meeting rock at the top or bottom."""
+    s_e = -1.0 if leading else 1.0
+    psi = CONTACT_ANGLE_RAD if contact == "roof" else -CONTACT_ANGLE_RAD
+    return (-s_e * math.sin(psi) + R_N_ROCK * math.cos(psi),
+            -s_e * math.cos(psi) - R_N_ROCK * math.sin(psi))
+
+
+@dataclass(slots=True)
+class _Role:
+    values: deque[tuple[float, float, float]]
+    pending: deque[tuple[str, int, float, float, float]]
+
+
+def detect_out_of_seam(
+    revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
+    features: dict[str, SeamFeatures], *, settings: SeamSettings | None = None,
+) -> tuple[list[SeamEpisode], dict[str, NDArray[np.float64]]]:
+    """Detect out-of-seam episodes of both drums.
+
+    Returns the episodes in time order and, per drum, the score of every revolution
+    (NaN where the drum does not cut), for the figures.
+    """
+    st = settings or SeamSettings()
+    # All cutting revolutions of both drums in time order.
+    rows: list[tuple[int, str, int]] = []
+    for drum, r in revs.items():
+        rows += [(int(r.t_mid_ns[i]), drum, int(i))
+                 for i in np.flatnonzero(roles[drum].cutting & np.isfinite(features[drum].x))]
+    rows.sort()
+    base = {True: _Role(deque(maxlen=st.baseline_revs), deque()),
+            False: _Role(deque(maxlen=st.baseline_revs), deque())}
+    scores = {d: np.full(r.n, np.nan) for d, r in revs.items()}
+    dxs = {d: np.full(r.n, np.nan) for d, r in revs.items()}
+    dys = {d: np.full(r.n, np.nan) for d, r in revs.items()}
+    rhos = {d: np.full(r.n, np.nan) for d, r in revs.items()}
+    dls = {d: np.full(r.n, np.nan) for d, r in revs.items()}
+    flagged = {d: np.zeros(r.n, dtype=bool) for d, r in revs.items()}
+    recent: dict[str, deque[float]] = {d: deque(maxlen=st.smooth_revs) for d in revs}
+    smooth = {d: np.full(r.n, np.nan) for d, r in revs.items()}
+    for _, drum, i in rows:
+        ro = roles[drum]
+        lead = bool(ro.leading[i])
+        role = base[lead]
+        f = features[drum]
+        xi, yi, li = float(f.x[i]), float(f.y[i]), float(f.load_n[i])
+        if len(role.values) >= st.min_baseline_revs:
+            arr = np.asarray(role.values)
+            bx, by, bl = np.median(arr, axis=0)
+            sx = max(1.4826 * float(np.median(np.abs(arr[:, 0] - bx))), st.min_scale)
+            sy = max(1.4826 * float(np.median(np.abs(arr[:, 1] - by))), st.min_scale)
+            a = (xi - bx) / sx
+            v = (yi - by) / sy
+            score = math.hypot(a, v) if a > 0 else 0.0
+            scores[drum][i] = score
+            dxs[drum][i] = xi - bx
+            dys[drum][i] = yi - by
+            dls[drum][i] = li / bl - 1.0 if bl > 0 else 0.0
+            contact = "roof" if v < 0 else "floor"
+            rx, ry = rock_direction(lead, contact)
+            ux, uy = xi - bx, yi - by
+            qx, qy = rx - xi, ry - yi
+            rhos[drum][i] = max(0.0, (ux * qx + uy * qy) / max(qx * qx + qy * qy, 1e-9))
+        recent[drum].append(scores[drum][i] if np.isfinite(scores[drum][i]) else 0.0)
+        smooth[drum][i] = float(np.mean(recent[drum]))
+        if smooth[drum][i] > st.off_score:
+            flagged[drum][i] = True
+        role.pending.append((drum, i, xi, yi, li))
+        # Revolutions older than the guard enter the baseline unless they were flagged;
+        # while the score is up the baseline stays frozen.
+        if not flagged[drum][i]:
+            while len(role.pending) > st.guard_revs:
+                dj, j, xj, yj, lj = role.pending.popleft()
+                if not flagged[dj][j]:
+                    role.values.append((xj, yj, lj))
+    episodes: list[SeamEpisode] = []
+    for drum, r in revs.items():
+        episodes += _episodes(drum, r, roles[drum], smooth[drum], scores[drum], dxs[drum],
+                              dys[drum], rhos[drum], dls[drum], st)
+    episodes.sort(key=lambda e: int(revs[e.drum].t_start_ns[e.first_rev]))
+    return episodes, smooth
+
+
+def _episodes(drum: str, r: Revolutions, ro: RevolutionRoles, smooth: NDArray[np.float64],
+              score: NDArray[np.float64], dx: NDArray[np.float64], dy: NDArray[np.float64],
+              rho: NDArray[np.float64], dl: NDArray[np.float64],
+              st: SeamSettings) -> list[SeamEpisode]:
+    """Hysteresis over one drum's smoothed score."""
+    idx = np.flatnonzero(np.isfinite(smooth) & ro.cutting)
+    out: list[SeamEpisode] = []
+    on = False
+    start = last_hi = 0
+    below = 0
+    prev_t = None
+    for i in idx:
+        t = int(r.t_mid_ns[i])
+        gap = prev_t is not None and (t - prev_t) * 1e-9 > st.max_gap_s
+        prev_t = t
+        s = smooth[i]
+        if on and (gap or ro.pass_index[i] != ro.pass_index[last_hi]):
+            out.append(_make(drum, r, start, last_hi, False, score, dx, dy, rho, dl, st))
+            on = False
+        if not on:
+            if s > st.on_score:
+                on = True
+                below = 0
+                # back up to where the score first rose above the lower threshold
+                k = int(np.searchsorted(idx, i))
+                j = k
+                while j > 0 and smooth[idx[j - 1]] > st.off_score and \
+                        (r.t_mid_ns[idx[j]] - r.t_mid_ns[idx[j - 1]]) * 1e-9 <= st.max_gap_s:
+                    j -= 1
+                start = int(idx[j])
+                last_hi = int(i)
+            continue
+        if s > st.off_score:
+            last_hi = int(i)
+            below = 0
+        else:
+            below += 1
+            if below >= st.off_revs:
+                out.append(_make(drum, r, start, last_hi, False, score, dx, dy, rho, dl, st))
+                on = False
+    if on:
+        out.append(_make(drum, r, start, last_hi, True, score, dx, dy, rho, dl, st))
+    return [e for e in out if e.last_rev - e.first_rev + 1 >= st.min_revs]
+
+
+def _make(drum: str, r: Revolutions, first: int, last: int, open_end: bool,
+          score: NDArray[np.float64], dx: NDArray[np.float64], dy: NDArray[np.float64],
+          rho: NDArray[np.float64], dl: NDArray[np.float64], st: SeamSettings) -> SeamEpisode:
+    sl = slice(first, last + 1)
+    ddy = float(np.nanmedian(dy[sl]))
+    peak = float(np.nanmax(score[sl]))
+    conf = 1.0 - math.exp(-max(peak - st.on_score, 0.0) / 2.0) * 0.5
+    return SeamEpisode(drum, "roof" if ddy < 0 else "floor", first, last, open_end, peak,
+                       float(np.nanmax(rho[sl])), float(np.nanmedian(dl[sl])),
+                       float(np.nanmedian(dx[sl])), ddy, conf)

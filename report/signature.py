@@ -1,0 +1,168 @@
+r"""What a lost pick does to a drum's drum-order coefficients, from the cutting geometry.
+
+The milling model of the simulator (``sim/_kernels.py`` :func:`cut_drum`; physics.md
+"Cutting mechanics", domain-facts 2.3 and 4.1): pick ``i`` of a drum sits at
+:math:`\varphi_i` from the drum's reference angle, so at global angle
+:math:`\psi = \theta_d + \varphi_i`. While it sweeps the uncut front half its tangential
+force is :math:`F_c = A_i\,g(\psi)` with the chip law
+:math:`g(\psi) = \max(d\cos\psi, 0)\,m(\psi)` (``d`` the travel direction, +1 towards
++x; ``m`` the engagement mask: the whole front half for the leading drum, the part below
+the bench the leading drum left, :math:`\sin\psi < s_b`, for the trailing one), and
+:math:`A_i \propto K_c s_j f` (``s_j`` the width of its cutting line, ``f`` the feed per
+pick). The pick's force on the drum, chassis axes, per unit :math:`F_c`:
+
+.. math::
+    T_c = \sigma R, \qquad F_x = -\sigma\sin\psi + r_n\cos\psi, \qquad
+    F_y = -\sigma\cos\psi - r_n\sin\psi,
+
+with :math:`\sigma` the rotation sense (+1 left, -1 right). When pick ``i`` is lost its
+partner on the same line (180 deg on) takes a double chip, so the drum's load changes by
+:math:`A_i [q(\psi + \pi) - q(\psi)]`, :math:`q = (T_c, F_x, F_y)\,g`. Only the odd drum
+orders survive, and the one-sided coefficient of order ``k`` changes by
+
+.. math::
+    \Delta c_k = -2 A_i\, Q_k\, e^{ik\varphi_i}, \qquad
+    \frac{\Delta c_k}{\bar T_c} = \frac{s_j}{w}\, S_k\, e^{ik\varphi_i}, \qquad
+    S_k = -\frac{Q_k}{\sigma R\, G_0},
+
+(:math:`Q_k` the order-``k`` coefficient of ``q``, :math:`G_0` the mean of ``g``,
+:math:`w` the web, :math:`\bar T_c = 2 a w \sigma R G_0` the drum's mean torque). So a
+drum's pick imbalance
+
+.. math::
+    z = \sum_{\text{lost } i} \frac{s_{j(i)}}{w} e^{i\varphi_i}
+
+is what the order-1 coefficients of :math:`T_c, F_x, F_y` over :math:`\bar T_c`, each
+divided by its :math:`S_1`, measure, whatever the drum's role and travel direction; the
+report estimates it per revolution (:func:`imbalance`), healthy drums giving zero. For
+the leading drum :math:`S_1^{T} = -d\,\pi/2`: a lost vane pick (``s_j/w = 1/16``) moves
+the torque's once-per-revolution coefficient by 9.8 % of the mean torque.
+
+The chip law puts the centre of a pick's load at the travel direction; the coal's
+layering (hardness by height) can move it by a few degrees, which is the systematic
+part of the angle error (:data:`ANGLE_SD_RAD`, measured on the tuning seeds).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from model.params import ShearerParams
+
+__all__ = ["ANGLE_SD_RAD", "LacingPicks", "Templates", "feed_coupling", "lacing_picks",
+           "templates"]
+
+#: Systematic error of the angle estimate [rad] (see the module docstring).
+ANGLE_SD_RAD = 0.15
+_N_GRID = 3600
+
+
+@dataclass(frozen=True, slots=True)
+class Templates:
+    """:math:`S_k` of ``T_c``, ``F_x``, ``F_y`` for one drum role (complex, orders 0..K)."""
+
+    T_c: NDArray[np.complex128]
+    F_x: NDArray[np.complex128]
+    F_y: NDArray[np.complex128]
+
+    def of(self, quantity: str) -> NDArray[np.complex128]:
+        out: NDArray[np.complex128] = getattr(self, quantity)
+        return out
+
+
+def templates(params: ShearerParams, *, drum: str, direction: float, leading: bool,
+              n_orders: int = 6) -> Templates:
+    """:math:`S_k` for a drum in a role (``direction`` +1 towards +x, -1 back).
+
+    ``R`` and the bench come from ``[drum]`` and ``[seam]``: the trailing drum's centre
+    sits a radius above the floor, the bench the leading drum leaves a diameter below the
+    roof, so :math:`s_b = (H - D - R)/R`.
+    """
+    R = params.drum.radius
+    sigma = 1.0 if drum == "left" else -1.0
+    r_n = params.cutting.r_n_coal
+    psi = (np.arange(_N_GRID) + 0.5) * (2.0 * math.pi / _N_GRID)
+    g, _ = _lobe(params, direction, leading, psi)
+    G0 = float(g.mean())
+    profiles = {
+        "T_c": sigma * R * g,
+        "F_x": (-sigma * np.sin(psi) + r_n * np.cos(psi)) * g,
+        "F_y": (-sigma * np.cos(psi) - r_n * np.sin(psi)) * g,
+    }
+    k = np.arange(n_orders + 1)
+    basis = np.exp(-1j * np.outer(k, psi))
+    out = {}
+    for name, q in profiles.items():
+        Q = 2.0 * (basis @ q) / _N_GRID
+        Q[0] = q.mean()
+        out[name] = -Q / (sigma * R * G0)
+    return Templates(out["T_c"], out["F_x"], out["F_y"])
+
+
+def _lobe(params: ShearerParams, direction: float, leading: bool,
+          psi: NDArray[np.floating[Any]]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The chip law ``g`` and the front-half indicator on the angle grid ``psi``."""
+    front = np.maximum(direction * np.cos(psi), 0.0)
+    g = front
+    if not leading:
+        R = params.drum.radius
+        s_b = (params.seam.height - params.drum.diameter - R) / R
+        g = front * (np.sin(psi) < s_b)
+    return g, front
+
+
+def feed_coupling(params: ShearerParams, *, drum: str, direction: float,
+                  leading: bool) -> complex:
+    r"""Order-1 torque per order-1 wobble of the drum's feed speed, :math:`\beta`.
+
+    A pick's feed is the drum's advance over the half turn before it enters the front
+    half (``sim/_kernels.py`` :func:`cut_drum`). With the drum axis moving along the face
+    at :math:`v = \bar v\,[1 + \mathrm{Re}(\epsilon e^{i\chi})]` (:math:`\chi` the
+    angle the drum has turned), a pick entering at :math:`\chi_e` takes
+    :math:`f = \bar f\,[1 + (2/\pi)\,\mathrm{Re}(-i\epsilon e^{i\chi_e})]`; summed over
+    the lacing (the order-2 lacing sum neglected) the drum's torque gains
+
+    .. math::
+        \frac{c_1^{T}}{\bar T_c} = \beta\,\epsilon, \qquad
+        \beta = -\frac{i}{\pi}\,\frac{G_1}{G_0}\,e^{i\chi_{in}},
+
+    with :math:`G_k` the chip law's coefficients in :math:`\chi` and :math:`\chi_{in}`
+    where the picks enter the front half. For the leading drum :math:`\beta = -1/2`.
+    Returned in the drum-angle frame of the estimate (complex conjugate for the
+    clockwise right drum).
+    """
+    sigma = 1.0 if drum == "left" else -1.0
+    psi = (np.arange(_N_GRID) + 0.5) * (2.0 * math.pi / _N_GRID)
+    g, front = _lobe(params, direction, leading, psi)
+    chi = sigma * psi
+    G0 = float(g.mean())
+    G1 = complex(2.0 * np.mean(g * np.exp(-1j * chi)))
+    chi_centre = float(np.angle(np.mean(front * np.exp(1j * chi))))
+    beta = -(1j / math.pi) * (G1 / G0) * np.exp(1j * (chi_centre - math.pi / 2.0))
+    return complex(beta if sigma > 0 else np.conj(beta))
+
+
+@dataclass(frozen=True, slots=True)
+class LacingPicks:
+    """The drum's picks: angle from the reference angle [rad] and line share ``s_j / w``."""
+
+    angle_rad: NDArray[np.float64]
+    share: NDArray[np.float64]
+
+    @property
+    def n(self) -> int:
+        return int(self.angle_rad.shape[0])
+
+
+def lacing_picks(params: ShearerParams) -> LacingPicks:
+    """Pick angles and line shares of the lacing (:func:`sim.lacing.build_lacing`)."""
+    from sim.lacing import build_lacing
+
+    lac = build_lacing(params.drum)
+    share = lac.line_width_m[lac.line_of_pick] / params.drum.web
+    return LacingPicks(np.asarray(lac.phase_rad, dtype=float), np.asarray(share, dtype=float))
