@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from formats.errors import FormatError, OutputExistsError
+from formats.errors import FormatError, OutputExistsError, UnwritableOutputError
 from model.errors import ParamsError
 from model.params import load_params
 from sim import (
@@ -85,7 +85,9 @@ def simulate_cmd(
         fail(f"{err} (use --force to replace it)", ExitCode.USAGE)
     except ScenarioError as err:
         fail(str(err), ExitCode.USAGE)
-    except (FormatError, OSError) as err:
+    except (UnwritableOutputError, OSError) as err:  # missing directory, disk full, ...
+        fail(str(err), ExitCode.USAGE)
+    except FormatError as err:
         fail(str(err), ExitCode.BAD_INPUT)
     except SimError as err:
         fail(str(err), ExitCode.BAD_INPUT)

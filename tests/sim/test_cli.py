@@ -61,7 +61,8 @@ def test_bad_params_file_and_unwritable_output(tmp_path: Path) -> None:
     code, text = invoke("--params", str(tmp_path), "-o", str(tmp_path / "x.mcap"))
     assert code == 3 and "is a directory" in text
     code, text = invoke("--duration", "1", "-o", str(tmp_path / "missing" / "x.mcap"))
-    assert code == 3 and text.startswith("shearer: error: ") and text.count("\n") == 1
+    # an unwritable output is a usage error (README exit codes), as for every command
+    assert code == 2 and text.startswith("shearer: error: ") and text.count("\n") == 1
     assert not list(tmp_path.glob("**/*.mcap*"))
 
 
