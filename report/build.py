@@ -15,6 +15,7 @@ from __future__ import annotations
 import io
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,7 @@ from .stats import RevolutionStats, aggregate, face_bins, revolution_stats
 __all__ = ["SCHEMA_VERSION", "ReportOptions", "ReportResult", "make_report", "output_paths"]
 
 SCHEMA_VERSION = 1
+ProgressFn = Callable[[float, float], None]
 N_ORDERS = 6
 MAX_EVENT_FIGURES = 4
 
@@ -114,14 +116,15 @@ def _write(path: Path, data: bytes, overwrite: bool) -> None:
         raise
 
 
-def _estimate_first(log: Path, out_dir: Path, params: ShearerParams,
-                    overwrite: bool) -> tuple[Path, float]:
+def _estimate_first(log: Path, out_dir: Path, params: ShearerParams, overwrite: bool,
+                    progress: ProgressFn | None) -> tuple[Path, float]:
     """Run `shearer estimate` with the design suited to detection (odd drum orders)."""
     from estimator.pipeline import EstimateOptions, estimate_log
 
     out_dir.mkdir(parents=True, exist_ok=True)
     res = estimate_log(log, out_dir / "estimate", params,
-                       EstimateOptions(design="harmonic7-odd"), overwrite=overwrite)
+                       EstimateOptions(design="harmonic7-odd"), overwrite=overwrite,
+                       progress=progress)
     return res.parquet, res.wall_s
 
 
@@ -189,7 +192,8 @@ def _revolution_table(revs: dict[str, Revolutions], roles: dict[str, RevolutionR
     return buf.getvalue()
 
 
-def make_report(input_path: Path, options: ReportOptions) -> ReportResult:
+def make_report(input_path: Path, options: ReportOptions, *,
+                progress: ProgressFn | None = None) -> ReportResult:
     """Write the report of a shift into ``options.out_dir``.
 
     Parameters
@@ -198,6 +202,8 @@ def make_report(input_path: Path, options: ReportOptions) -> ReportResult:
         ``shearer estimate`` output (``PREFIX.parquet``) or a shift log (``.mcap``, then
         the estimate is made first, into ``DIR/estimate.parquet`` and ``.mcap``).
     options : ReportOptions
+    progress : callable, optional
+        ``progress(done, total)`` while the estimate is made (log input only).
 
     Raises
     ------
@@ -215,7 +221,8 @@ def make_report(input_path: Path, options: ReportOptions) -> ReportResult:
     if input_path.suffix.lower() == ".mcap":
         if not input_path.is_file():
             raise ReportInputError(f"{input_path}: no such log file")
-        parquet, est_wall = _estimate_first(input_path, out_dir, params, options.overwrite)
+        parquet, est_wall = _estimate_first(input_path, out_dir, params, options.overwrite,
+                                            progress)
         log_path = input_path
     else:
         parquet = input_path
@@ -289,6 +296,7 @@ def make_report(input_path: Path, options: ReportOptions) -> ReportResult:
     paths: list[Path] = []
     if figure_files:
         (out_dir / "figures").mkdir(exist_ok=True)
+    _remove_stale(out_dir / "figures", {n for n, _, _ in figure_files})
     for name, png, _ in figure_files:
         p = out_dir / "figures" / name
         _write(p, png, options.overwrite)
@@ -307,6 +315,20 @@ def make_report(input_path: Path, options: ReportOptions) -> ReportResult:
     _write(out_dir / "report.json", text.encode("utf-8"), options.overwrite)
     return ReportResult(doc, out_dir / "report.json", out_dir / "report.html", paths, failed,
                         warnings, time.perf_counter() - started, est_wall)
+
+
+_OUR_FIGURES = ("timeline.png", "face.png", "evidence.png", "angle.png", "angle_pick*.png",
+                "spectrum_pick*.png")
+
+
+def _remove_stale(figs: Path, keep: set[str]) -> None:
+    """With --force: figures of an earlier report that this one does not draw."""
+    if not figs.is_dir():
+        return
+    for pattern in _OUR_FIGURES:
+        for p in figs.glob(pattern):
+            if p.name not in keep:
+                p.unlink(missing_ok=True)
 
 
 def _json_default(x: Any) -> Any:

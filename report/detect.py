@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from model.params import ShearerParams
 
-from .passes import SUMP_FRACTION, RevolutionRoles
+from .passes import RevolutionRoles
 from .picks import PickFailure, PickSettings, detect_pick_failures, imbalance
 from .revolutions import Revolutions
 from .seam import SeamEpisode, SeamFeatures, SeamSettings, detect_out_of_seam
@@ -94,10 +94,9 @@ def detect(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
     usable_all: dict[str, NDArray[np.bool_]] = {}
     sigmas: dict[str, float] = {}
     found: dict[str, list[PickFailure]] = {}
-    v_min = SUMP_FRACTION * params.haulage.cut_speed
     for drum, r in revs.items():
         ro = roles[drum]
-        usable = ro.full_web & (np.abs(r.haul_m_s) >= v_min)
+        usable = ro.steady.copy()
         for ep in episodes:
             if ep.drum == drum:
                 usable[max(0, ep.first_rev - SEAM_MARGIN_REVS):ep.last_rev

@@ -61,72 +61,90 @@ def _minutes_or_hours(span_s: float) -> tuple[float, str]:
     return (60.0, "min") if span_s < 2 * 3600 else (3600.0, "h")
 
 
+def _windows(revs: Revolutions, roles: RevolutionRoles, event: ReportEvent | None,
+             n_revs: int) -> tuple[NDArray[np.int64], NDArray[np.int64], str, str]:
+    """Revolutions to compare and their labels for an event (or none)."""
+    if event is None:
+        ok = np.flatnonzero(roles.steady)
+        mid = ok[len(ok) // 2:len(ok) // 2 + n_revs]
+        return mid, ok[:0], f"synchronous average ({mid.size} rev.)", ""
+    k = int(np.searchsorted(revs.t_start_ns, event.start_time_ns))
+    if event.kind == "pick_failure":
+        ok = np.flatnonzero(roles.steady)
+        before, after = ok[ok < k][-n_revs:], ok[ok > k][:n_revs]
+        return (before, after, f"before the loss ({before.size} rev.)",
+                f"after the loss ({after.size} rev.)")
+    ok = np.flatnonzero(roles.cutting)
+    end = (int(np.searchsorted(revs.t_end_ns, event.end_time_ns)) if event.end_time_ns
+           is not None else revs.n)
+    before = ok[ok < k - 3][-n_revs:]
+    during = ok[(ok >= k) & (ok <= end)][:n_revs]
+    return (before, during, f"in coal, before ({before.size} rev.)",
+            f"{event.extra['contact']} contact ({during.size} rev.)")
+
+
 def angle_figure(est: Estimate, revs: Revolutions, roles: RevolutionRoles,
                  event: ReportEvent | None, *, n_revs: int = 40) -> bytes:
-    """Forces of one drum against its angle over ``n_revs`` revolutions.
+    """Forces of one drum against its angle over up to ``n_revs`` revolutions.
 
-    Grey: the single revolutions before the event (healthy); black: their synchronous
-    average; coloured: the average of the revolutions after a lost pick.
+    Grey: single revolutions of the reference window; black: their synchronous average;
+    coloured: the average after a lost pick, or during an out-of-seam episode.
     """
     plt = _plt()
     drum = revs.drum
     names = FORCES_OF[drum]
     theta = est.theta_left if drum == "left" else est.theta_right
-    ok = np.flatnonzero(roles.full_web)
-    if event is not None:
-        k = int(np.searchsorted(revs.t_start_ns, event.start_time_ns))
-        before = ok[ok < k - 1][-n_revs:]
-        after = ok[ok > k + 1][:n_revs] if event.kind == "pick_failure" else ok[:0]
-    else:
-        before = ok[len(ok) // 2:len(ok) // 2 + n_revs]
-        after = ok[:0]
+    ref, cmp_, ref_label, cmp_label = _windows(revs, roles, event, n_revs)
+    colour_cmp = (PICK_COLOUR if event is None or event.kind == "pick_failure"
+                  else CONTACT_COLOURS[str(event.extra["contact"])])
     bins = np.linspace(0.0, 2.0 * math.pi, 73)
     centres = np.degrees(0.5 * (bins[1:] + bins[:-1]))
     with plt.rc_context(_RC):
         fig, axes = plt.subplots(3, 1, figsize=(9.5, 8.2), sharex=True)
-        for ax, q, unit, scale in zip(axes, ("T_c", "F_x", "F_y"), ("kN m", "kN", "kN"),
-                                      (1e-3, 1e-3, 1e-3), strict=True):
+        for ax, q, unit in zip(axes, ("T_c", "F_x", "F_y"), ("kN m", "kN", "kN"), strict=True):
             col = est.forces[names[q]]
-            for label, sel, colour in (("before", before, "k"), ("after", after, PICK_COLOUR)):
+            for i in ref:
+                rr = np.arange(revs.first[i], revs.last[i] + 1)
+                tt = np.degrees(np.mod(theta[rr], 2.0 * math.pi))
+                order = np.argsort(tt)
+                ax.plot(tt[order], col[rr][order] * 1e-3, color="0.78", lw=0.5, zorder=1)
+            for sel, colour, text in ((ref, "k", ref_label), (cmp_, colour_cmp, cmp_label)):
                 if sel.size == 0:
                     continue
                 rows = np.concatenate([np.arange(revs.first[i], revs.last[i] + 1) for i in sel])
                 th = np.mod(theta[rows], 2.0 * math.pi)
-                y = col[rows] * scale
-                if label == "before":
-                    for i in sel[:n_revs]:
-                        rr = np.arange(revs.first[i], revs.last[i] + 1)
-                        tt = np.degrees(np.mod(theta[rr], 2.0 * math.pi))
-                        order = np.argsort(tt)
-                        ax.plot(tt[order], col[rr][order] * scale, color="0.75", lw=0.5,
-                                zorder=1)
                 idx = np.clip(np.digitize(th, bins) - 1, 0, len(centres) - 1)
-                sums = np.bincount(idx, weights=y, minlength=len(centres))
+                sums = np.bincount(idx, weights=col[rows] * 1e-3, minlength=len(centres))
                 cnt = np.bincount(idx, minlength=len(centres))
                 avg = np.where(cnt > 0, sums / np.maximum(cnt, 1), np.nan)
-                text = (f"healthy average ({sel.size} rev.)" if label == "before"
-                        else f"after the lost pick ({sel.size} rev.)")
-                ax.plot(centres, avg, color=colour, lw=2.0, label=text, zorder=3)
+                ax.plot(centres, avg, color=colour, lw=2.2, label=text, zorder=3)
             ax.set_ylabel(f"{names[q]} [{unit}]")
-        axes[0].plot([], [], color="0.75", lw=0.8, label="single revolutions (healthy)")
-        axes[0].legend(loc="upper right", ncol=1, framealpha=0.9)
-        axes[-1].set_xlabel(f"drum angle theta_d{drum[0]} [deg]")
+        axes[0].plot([], [], color="0.78", lw=0.8, label="single revolutions (reference)")
+        axes[0].legend(loc="upper right", framealpha=0.9)
+        axes[-1].set_xlabel(f"drum angle theta_d{drum[0]} (reference pick from +x) [deg]")
         axes[-1].set_xlim(0, 360)
         axes[-1].set_xticks(range(0, 361, 45))
         title = f"{drum.capitalize()} drum: forces against drum angle"
         if event is not None and event.kind == "pick_failure":
-            title += (f" before and after the lost pick (pick {event.extra['pick_index']}"
-                      f" at {math.degrees(float(event.extra['pick_angle_rad'])):.0f} deg)")
+            title += (f", before and after the loss of pick {event.extra['pick_index']}"
+                      f" ({math.degrees(float(event.extra['pick_angle_rad'])):.0f} deg)")
+        elif event is not None:
+            title += f", coal against {event.extra['contact']} rock"
         fig.suptitle(title, y=0.995)
         fig.tight_layout()
         return _png(fig)
 
 
 def _smooth(x: NDArray[np.float64], n: int) -> NDArray[np.float64]:
-    if x.size < n or n <= 1:
+    """Centred moving mean over ``n`` values (fewer at the ends, NaN ignored)."""
+    if x.size < 2 or n <= 1:
         return x
-    k = np.ones(n) / n
-    return np.convolve(x, k, mode="same")
+    k = np.ones(n)
+    good = np.isfinite(x)
+    num = np.convolve(np.where(good, x, 0.0), k, mode="same")
+    den = np.convolve(good.astype(float), k, mode="same")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, num / den, np.nan)
 
 
 def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
@@ -160,10 +178,16 @@ def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
                                color=CONTACT_COLOURS[str(e.extra["contact"])], lw=0)
                 else:
                     ax.axvline(e.face_start_m, color=PICK_COLOUR, lw=1.2, ls="-")
+            label = (f"{e.extra['contact']} ({e.drum[0].upper()})" if e.kind == "out_of_seam"
+                     else f"pick {e.extra['pick_index']} ({e.drum[0].upper()})")
+            axes[0].annotate(label, (e.face_start_m, 1.0), xycoords=("data", "axes fraction"),
+                             xytext=(2, -10), textcoords="offset points", fontsize=8,
+                             color=PICK_COLOUR if e.kind == "pick_failure"
+                             else CONTACT_COLOURS[str(e.extra["contact"])])
         axes[0].set_ylabel("|T_c| mean per rev. [kN m]")
         axes[1].set_ylabel("F_y mean per rev. [kN]")
         axes[2].set_ylabel("specific energy [MJ/m^3]")
-        axes[2].set_xlabel("face position (odometry) [m]")
+        axes[2].set_xlabel("machine position along the face (odometry) [m]")
         handles, labels = axes[0].get_legend_handles_labels()
         from matplotlib.lines import Line2D
         from matplotlib.patches import Patch
@@ -172,10 +196,11 @@ def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
                     Patch(color=CONTACT_COLOURS["floor"], alpha=0.3, label="floor contact"),
                     Line2D([], [], color=PICK_COLOUR, lw=1.2, label="pick failure")]
         labels = [h.get_label() for h in handles]
-        fig.legend(handles, labels, loc="lower center", ncol=4, framealpha=0.9,
-                   bbox_to_anchor=(0.5, -0.01))
+        rows = math.ceil(len(labels) / 4)
         fig.suptitle("Loads along the face (5-revolution means) with the events", y=0.995)
-        fig.tight_layout(rect=(0, 0.07 + 0.015 * (len(labels) // 4), 1, 1))
+        fig.tight_layout(rect=(0, 0.035 * rows, 1, 1))
+        fig.legend(handles, labels, loc="lower center", ncol=4, framealpha=0.9,
+                   bbox_to_anchor=(0.5, 0.0))
         return _png(fig)
 
 
@@ -232,10 +257,7 @@ def spectrum_figure(revs: Revolutions, roles: RevolutionRoles, event: ReportEven
                     *, n_revs: int = 60, n_orders: int = 6) -> bytes:
     """Drum-order amplitudes (synchronous averages) before and after a lost pick."""
     plt = _plt()
-    ok = np.flatnonzero(roles.full_web)
-    k = int(np.searchsorted(revs.t_start_ns, event.start_time_ns))
-    before = ok[ok < k - 1][-n_revs:]
-    after = ok[ok > k + 1][:n_revs]
+    before, after, _, _ = _windows(revs, roles, event, n_revs)
     orders = np.arange(1, n_orders + 1)
     with plt.rc_context(_RC):
         fig, axes = plt.subplots(1, 3, figsize=(11, 3.8), sharey=True)

@@ -93,7 +93,10 @@ def read_estimate(path: Path) -> Estimate:
                 for k, v in raw_meta.items()}
 
     def col(name: str, dtype: type) -> NDArray[Any]:
-        return np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=dtype)
+        try:
+            return np.asarray(_numpy(table.column(name)), dtype=dtype)
+        except (pa.ArrowInvalid, pa.ArrowNotImplementedError, KeyError, TypeError) as err:
+            raise EstimateFormatError(f"{path}: column {name}: {err}") from err
 
     t = col("log_time_ns", np.int64)
     if t.size and np.any(np.diff(t) <= 0):
@@ -105,6 +108,28 @@ def read_estimate(path: Path) -> Estimate:
     if bad:
         raise EstimateFormatError(f"{path}: column {bad[0]} holds no finite value")
     return est
+
+
+_NUMPY_OF = {pa.int8(): np.int8, pa.int16(): np.int16, pa.int32(): np.int32,
+             pa.int64(): np.int64, pa.float32(): np.float32, pa.float64(): np.float64}
+
+
+def _numpy(column: pa.ChunkedArray) -> NDArray[Any]:
+    """A numeric column as NumPy, nulls as NaN (0 for integers).
+
+    Straight from the Arrow buffer: pyarrow's own ``to_numpy`` imports pandas, which
+    costs seconds for nothing here.
+    """
+    import pyarrow.compute as pc
+
+    arr = column.combine_chunks()
+    if pa.types.is_boolean(arr.type):
+        arr = pc.cast(arr, pa.int8())
+    if arr.null_count:
+        arr = pc.fill_null(arr, float("nan") if pa.types.is_floating(arr.type) else 0)
+    dtype = np.dtype(_NUMPY_OF[arr.type])
+    return np.frombuffer(arr.buffers()[1], dtype=dtype, count=len(arr),
+                         offset=arr.offset * dtype.itemsize)
 
 
 def read_log_extras(path: Path) -> LogExtras:

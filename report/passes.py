@@ -31,6 +31,10 @@ SUMP_FRACTION = 0.7
 SUMP_MIN_S = 20.0
 #: A drum cuts when its mean torque exceeds this share of the rated drum torque [-].
 CUTTING_TORQUE_FRACTION = 0.15
+#: Steady cutting: the torque is at least this share of its local median [-] ...
+STEADY_TORQUE_FRACTION = 0.8
+#: ... over this many cutting revolutions either side.
+STEADY_HALF_WINDOW = 15
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,6 +67,7 @@ class RevolutionRoles:
     leading: NDArray[np.bool_]
     cutting: NDArray[np.bool_]      # valid turn, moving, loaded
     full_web: NDArray[np.bool_]     # cutting and past the sump-in
+    steady: NDArray[np.bool_]       # full web, at working speed, load near its local level
 
 
 def drum_spacing_m(params: ShearerParams) -> float:
@@ -134,5 +139,26 @@ def roles_of(revs: Revolutions, passes: list[Pass], params: ShearerParams) -> Re
     loaded = np.abs(revs.mean["T_c"]) > CUTTING_TORQUE_FRACTION * rated_drum_torque(params)
     cutting = revs.valid & moving & loaded & (direction != 0)
     leading = (direction > 0) == (revs.drum == "right")
+    fast = np.abs(revs.haul_m_s) >= SUMP_FRACTION * v_cut
+    steady = cutting & full_web & fast & _near_local_level(np.abs(revs.mean["T_c"]), cutting)
     return RevolutionRoles(pass_index, direction, leading & (direction != 0), cutting,
-                           cutting & full_web)
+                           cutting & full_web, steady)
+
+
+def _near_local_level(load: NDArray[np.float64], cutting: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Revolutions whose load is not far below the median of their cutting neighbours.
+
+    Keeps the drum out of its entry into the coal (load still building) and the run-out
+    before a stop, whose chips are not those of steady cutting.
+    """
+    idx = np.flatnonzero(cutting)
+    out = np.zeros(load.shape[0], dtype=bool)
+    if idx.size == 0:
+        return out
+    x = load[idx]
+    w = STEADY_HALF_WINDOW
+    padded = np.pad(x, w, mode="edge")
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1)
+    med = np.median(windows, axis=1)
+    out[idx] = x >= STEADY_TORQUE_FRACTION * med
+    return out

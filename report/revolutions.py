@@ -24,7 +24,7 @@ averaging", Mech. Syst. Signal Process. 1(1), 83-95 (1987).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -86,6 +86,7 @@ class Revolutions:
     rms: dict[str, FloatArray]
     peak: dict[str, FloatArray]
     coef: dict[str, ComplexArray]
+    _t_mid: IntArray | None = field(default=None, repr=False, compare=False)
 
     @property
     def n(self) -> int:
@@ -93,7 +94,12 @@ class Revolutions:
 
     @property
     def t_mid_ns(self) -> IntArray:
-        return (self.t_start_ns + (self.t_end_ns - self.t_start_ns) // 2).astype(np.int64)
+        """Middle of each turn [ns] (computed once)."""
+        cached = self._t_mid
+        if cached is None or cached.shape[0] != self.n:
+            cached = (self.t_start_ns + (self.t_end_ns - self.t_start_ns) // 2).astype(np.int64)
+            object.__setattr__(self, "_t_mid", cached)
+        return cached
 
 
 def cut_revolutions(

@@ -128,6 +128,22 @@ def rock_direction(leading: bool, contact: str) -> tuple[float, float]:
 class _Role:
     values: deque[tuple[float, float, float]]
     pending: deque[tuple[str, int, float, float, float]]
+    version: int = 0
+    cached: tuple[int, float, float, float, float, float] | None = None
+
+    def baseline(self, st: SeamSettings) -> tuple[float, float, float, float, float]:
+        """Median and scale of the baseline, recomputed every few new revolutions (the
+        baseline spans :attr:`SeamSettings.baseline_revs`; a lag of a few is nothing)."""
+        if self.cached is None or self.version - self.cached[0] >= _REFRESH:
+            arr = np.asarray(self.values)
+            bx, by, bl = np.median(arr, axis=0)
+            sx = max(1.4826 * float(np.median(np.abs(arr[:, 0] - bx))), st.min_scale)
+            sy = max(1.4826 * float(np.median(np.abs(arr[:, 1] - by))), st.min_scale)
+            self.cached = (self.version, float(bx), float(by), float(bl), sx, sy)
+        return self.cached[1:]
+
+
+_REFRESH = 3
 
 
 def detect_out_of_seam(
@@ -154,7 +170,8 @@ def detect_out_of_seam(
     rhos = {d: np.full(r.n, np.nan) for d, r in revs.items()}
     dls = {d: np.full(r.n, np.nan) for d, r in revs.items()}
     flagged = {d: np.zeros(r.n, dtype=bool) for d, r in revs.items()}
-    recent: dict[str, deque[float]] = {d: deque(maxlen=st.smooth_revs) for d in revs}
+    recent: dict[str, deque[float]] = {d: deque() for d in revs}
+    recent_sum = dict.fromkeys(revs, 0.0)
     smooth = {d: np.full(r.n, np.nan) for d, r in revs.items()}
     for _, drum, i in rows:
         ro = roles[drum]
@@ -163,10 +180,7 @@ def detect_out_of_seam(
         f = features[drum]
         xi, yi, li = float(f.x[i]), float(f.y[i]), float(f.load_n[i])
         if len(role.values) >= st.min_baseline_revs:
-            arr = np.asarray(role.values)
-            bx, by, bl = np.median(arr, axis=0)
-            sx = max(1.4826 * float(np.median(np.abs(arr[:, 0] - bx))), st.min_scale)
-            sy = max(1.4826 * float(np.median(np.abs(arr[:, 1] - by))), st.min_scale)
+            bx, by, bl, sx, sy = role.baseline(st)
             a = (xi - bx) / sx
             v = (yi - by) / sy
             score = math.hypot(a, v) if a > 0 else 0.0
@@ -179,8 +193,12 @@ def detect_out_of_seam(
             ux, uy = xi - bx, yi - by
             qx, qy = rx - xi, ry - yi
             rhos[drum][i] = max(0.0, (ux * qx + uy * qy) / max(qx * qx + qy * qy, 1e-9))
-        recent[drum].append(scores[drum][i] if np.isfinite(scores[drum][i]) else 0.0)
-        smooth[drum][i] = float(np.mean(recent[drum]))
+        val = float(scores[drum][i]) if np.isfinite(scores[drum][i]) else 0.0
+        recent[drum].append(val)
+        recent_sum[drum] += val
+        if len(recent[drum]) > st.smooth_revs:
+            recent_sum[drum] -= recent[drum].popleft()
+        smooth[drum][i] = recent_sum[drum] / len(recent[drum])
         if smooth[drum][i] > st.off_score:
             flagged[drum][i] = True
         role.pending.append((drum, i, xi, yi, li))
@@ -191,6 +209,7 @@ def detect_out_of_seam(
                 dj, j, xj, yj, lj = role.pending.popleft()
                 if not flagged[dj][j]:
                     role.values.append((xj, yj, lj))
+                    role.version += 1
     episodes: list[SeamEpisode] = []
     for drum, r in revs.items():
         episodes += _episodes(drum, r, roles[drum], smooth[drum], scores[drum], dxs[drum],

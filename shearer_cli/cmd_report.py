@@ -1,0 +1,130 @@
+"""`shearer report`: statistics, pick failures and out-of-seam cutting of a shift."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ._common import library_errors, progress, warn
+from .errors import ExitCode
+from .main import app
+
+KINDS = ("pick_failure", "out_of_seam")
+
+
+def _kinds(value: str | None) -> str | None:
+    if value is None:
+        return None
+    bad = [k for k in (s.strip() for s in value.split(",")) if k and k not in KINDS]
+    if bad:
+        raise typer.BadParameter(f"unknown event kind {bad[0]!r}; choose from "
+                                 f"{', '.join(KINDS)} (comma-separated)")
+    return value
+
+
+@app.command("report")
+def report(
+    input_path: Annotated[Path, typer.Argument(
+        metavar="INPUT", show_default=False,
+        help="Estimate (PREFIX.parquet from `shearer estimate`) or a shift log (.mcap: the "
+        "estimate is made first, with the design that carries odd drum orders).")],
+    log: Annotated[Path | None, typer.Option(
+        "--log", dir_okay=False, show_default=False,
+        help="The shift log the estimate came from (arm angles, pitch and, for a simulated "
+        "log, the truth to score against) [default: the estimate's source_log, if found].")
+    ] = None,
+    out_dir: Annotated[Path | None, typer.Option(
+        "--out-dir", file_okay=False, show_default=False,
+        help="Directory for report.json, report.html, figures/ and revolutions.parquet "
+        "[default: INPUT's stem plus .report, in the current directory].")] = None,
+    json_out: Annotated[bool, typer.Option(
+        "--json", help="Print the JSON report on stdout instead of the summary.")] = False,
+    fail_on: Annotated[str | None, typer.Option(
+        "--fail-on", metavar="KINDS", callback=_kinds, show_default=False,
+        help="Exit with 1 when an event of these kinds is found: pick_failure, "
+        "out_of_seam (comma-separated).")] = None,
+    params: Annotated[Path | None, typer.Option(
+        "--params", dir_okay=False, show_default=False,
+        help="Machine parameter file (TOML); the built-in defaults without it.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace existing outputs.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q",
+                                        help="No progress bar, no summary.")] = False,
+) -> None:
+    """Report force statistics, lost picks and out-of-seam cutting of a shift.
+
+    Exit codes: 0 done, 1 an event of a --fail-on kind was found, 2 usage error or
+    outputs exist (use --force), 3 bad input, 4 damaged log, 5 the estimator diverged.
+    """
+    from report.build import ReportOptions, make_report
+
+    kinds = tuple(k.strip() for k in fail_on.split(",") if k.strip()) if fail_on else ()
+    stem = input_path.name.removesuffix(".parquet").removesuffix(".mcap")
+    target = out_dir if out_dir is not None else Path.cwd() / f"{stem}.report"
+    with library_errors():
+        options = ReportOptions(out_dir=target, log=log, params_path=params, overwrite=force,
+                                fail_on=kinds)
+        is_log = input_path.suffix.lower() == ".mcap"
+        with progress("estimate", 1.0, quiet=quiet or json_out or not is_log) as bar:
+            result = make_report(input_path, options, progress=bar)
+    for w in result.warnings:
+        warn(w)
+    if json_out:
+        typer.echo(json.dumps(result.document, indent=1))
+    elif not quiet:
+        _print_summary(result.document, result.json_path.parent)
+    if result.failed_kinds:
+        typer.echo(f"shearer: found {', '.join(result.failed_kinds)} (--fail-on)", err=True)
+        raise typer.Exit(int(ExitCode.FOUND))
+
+
+def _print_summary(doc: dict[str, object], where: Path) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from report.document import event_rows, summary_rows
+
+    console = Console()
+    summary = doc["summary"]
+    assert isinstance(summary, dict)
+    console.print(f"[bold]{summary['verdict']}[/bold]")
+    table = Table(show_header=True, header_style="bold")
+    for col in ("", "left drum", "right drum"):
+        table.add_column(col)
+    for row in summary_rows(doc):  # type: ignore[arg-type]
+        table.add_row(*row)
+    console.print(table)
+    rows = event_rows(doc)  # type: ignore[arg-type]
+    if rows:
+        ev = Table(show_header=True, header_style="bold")
+        for col in ("kind", "drum", "start", "end", "face", "detail", "conf."):
+            ev.add_column(col)
+        for row in rows[:20]:
+            ev.add_row(*row)
+        console.print(ev)
+        if len(rows) > 20:
+            console.print(f"... and {len(rows) - 20} more events in report.json")
+    score = doc.get("score")
+    if isinstance(score, dict):
+        sc = Table(show_header=True, header_style="bold", title="self-score (truth)")
+        for col in ("kind", "recall", "precision", "median latency", "median face error"):
+            sc.add_column(col)
+        p, s = score["pick_failure"], score["out_of_seam"]
+
+        def pct(x: object) -> str:
+            return "-" if x is None else f"{100 * float(x):.0f} %"  # type: ignore[arg-type]
+
+        lat = p["latency_revolutions"]["median"]
+        sc.add_row("pick failure", pct(p["recall"]), pct(p["precision"]),
+                   "-" if lat is None else f"{lat:.0f} rev.",
+                   _m(p["face_error_m"]["median"]))
+        sc.add_row("out of seam", pct(s["recall"]), pct(s["precision"]), "-",
+                   _m(s["face_start_error_m"]["median"]))
+        console.print(sc)
+    console.print(f"report: {where / 'report.html'} and {where / 'report.json'}")
+
+
+def _m(x: object) -> str:
+    return "-" if x is None else f"{float(x):.2f} m"  # type: ignore[arg-type]
