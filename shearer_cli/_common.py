@@ -6,6 +6,7 @@ errors into a message on stderr and an exit code.
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 from collections.abc import Callable, Iterator
@@ -108,6 +109,11 @@ def library_errors() -> Iterator[None]:
         fail(f"{err.filename or err}: permission denied", ExitCode.USAGE)
     except Exception as err:  # mapped below, re-raised when unknown
         code = exit_code_for(err)
+        if code is None and isinstance(err, OSError):
+            # An operating-system error the library let through: still one line. Out of
+            # space or a read-only file system concerns an output (usage), else an input.
+            writing = err.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG)
+            code = ExitCode.USAGE if writing else ExitCode.BAD_INPUT
         if code is None or debug_enabled():
             raise
         fail(_cli_wording(err), code)
@@ -118,6 +124,8 @@ def _cli_wording(err: Exception) -> str:
     from formats.errors import OutputExistsError
 
     message = str(err)
+    if type(err) is OSError or (isinstance(err, OSError) and not message):
+        message = f"{err.filename}: {err.strerror}" if err.filename else str(err.strerror)
     if isinstance(err, OutputExistsError):
         message = message.replace("; pass overwrite=True to replace it", "")
         if "--force" not in message:
