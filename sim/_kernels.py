@@ -18,10 +18,12 @@ Coulomb friction at standstill, ``mu (F_nl + F_nr) / (v_s (M_c + 2 M_a + 2 M_h))
 1/s, the skid springs (vertical and pitch modes ~ 60 rad/s, damped at ~ 80 1/s) and the
 cutter drives (Kloss slope over ``J_d`` ~ 80 1/s, torque lag 50 1/s). RK4 is stable for
 ``|lambda| dt < 2.78``; 1 ms gives ``|lambda| dt <= 0.7`` at standstill and < 0.1 while
-moving. Pick engagements are the discontinuities: a pick passes every
-``2 pi / (44 * 4.65)`` = 31 ms, so each engagement spans ~ 30 steps (its chip starts
-and ends at zero thickness, milling law), and a rock-band edge is crossed within one
-step of 1 ms (an impulse error below 0.1 % of a pick's).
+moving. The cutting loads are held over a step, so what matters is how fast they
+change: a pick passes every ``2 pi / (44 * 4.65)`` = 31 ms; its chip starts (and on the
+leading drum ends) at zero thickness (milling law), its edge force builds up with the
+chip, the trailing drum's chips fade out over the breakout length before the bench
+(~ 0.25 m of tip path, ~ 60 steps) and a chip passes from coal into rock over its own
+depth as it crosses a horizon (~ 10 steps), so no force steps within a step.
 
 Conventions (module docstring of :mod:`model.plant`): ``q = [x, y, theta_z, phi_l, phi_r,
 theta_dl, theta_dr]``; each drum receives ``(-F_x, +F_y)`` in chassis-local axes at its
@@ -85,7 +87,9 @@ C_GX0 = 33         # face grid origin [m]
 C_GDX = 34         # face grid step [m]
 C_RATIO1 = 35      # K_c ratio of material code 1 (shale)
 C_RATIO2 = 36      # ... code 2 (sandstone)
-N_CV = 37
+C_EDGE_H = 37      # chip thickness at which the edge force is fully built up [m]
+C_BREAKOUT = 38    # breakout length at a free surface over the chip thickness [-]
+N_CV = 39
 
 # --- face grid rows ``face[k, i]`` at x = x0 + i dx -------------------------------------
 F_PAN = 0          # pan top (skid contact) height [m]
@@ -287,6 +291,51 @@ def arm_command(z: np.ndarray, pv: np.ndarray, cv: np.ndarray, face: np.ndarray,
 
 
 @kernel
+def ramp_integral(z: float) -> float:
+    """Antiderivative of ``clip(z, 0, 1)`` that is zero for ``z <= 0``."""
+    if z <= 0.0:
+        return 0.0
+    if z >= 1.0:
+        return z - 0.5
+    return 0.5 * z * z
+
+
+@kernel
+def bench_chip(gap: float, h: float, s_up: float, c_up: float, breakout: float) -> float:
+    r"""Chip thickness a trailing-drum pick still cuts as it rises to the bench [m].
+
+    The bench is the free surface the leading drum left, ``gap`` above the pick tip
+    (negative once the tip is past it). Two mechanisms replace the step to zero that a
+    tip-only test (cut while the tip is below the bench) would give:
+
+    - *Chip depth.* The chip is the layer from the tip (radius :math:`R`) inwards to
+      the previous pick's path (:math:`R - h`). Layer :math:`u \in [0, h]` inwards of
+      the tip lies :math:`u s` lower (``s_up`` = :math:`\sin` of the pick's angle above
+      the drum's horizontal, :math:`s > 0` above the axis), so its gap to the bench is
+      :math:`\gamma + u s`: the deeper part of the chip reaches the bench after the tip.
+    - *Breakout to the free surface.* A pick breaks coal by tensile cracks from its tip
+      that run to the nearest free surface (Evans). Once the ligament between a layer
+      and the bench, along the pick's path, is shorter than one breakout length
+      :math:`\ell_b` = ``breakout`` chip thicknesses, the ligament spalls out to the
+      bench instead of forming a full chip. Where in its chip cycle a pick arrives is
+      random, so on average the force of that layer falls linearly over the last
+      :math:`\ell_b` of path. The tip rises at ``c_up`` (:math:`\cos` of its angle from
+      the travel direction) per unit path, so the fall spans the vertical gap
+      :math:`L = \ell_b c`.
+
+    Together :math:`h_{eff} = \int_0^h \mathrm{clip}((\gamma + u s)/L, 0, 1)\,du`, in
+    closed form through :func:`ramp_integral`. The coal in the ligament still comes away
+    (with the last chip), at lower specific energy: relieved cutting next to a free face.
+    """
+    L = max(breakout * h * c_up, 1e-9)
+    z0 = gap / L
+    if abs(s_up) * h < 1e-6 * L:
+        return h * min(max(z0, 0.0), 1.0)
+    z1 = (gap + h * s_up) / L
+    return max(L / s_up * (ramp_integral(z1) - ramp_integral(z0)), 0.0)
+
+
+@kernel
 def cut_drum(d: int, X_c: float, Y_c: float, theta_d: float, t: float, leading: bool,
              cv: np.ndarray, face: np.ndarray, ps: np.ndarray, lac_cos: np.ndarray,
              lac_sin: np.ndarray, lac_line: np.ndarray, line_w: np.ndarray,
@@ -306,12 +355,15 @@ def cut_drum(d: int, X_c: float, Y_c: float, theta_d: float, t: float, leading: 
     - chip :math:`h = \min(f c_i, (s_c + R c_i - s_{front})/c_i)` (the second term is the
       radial depth into a flat initial coal front: the entry transient from standstill),
       zero outside the uncut material: web engagement ``g_j`` of the line by its axial
-      position against the sump taper, and for the trailing drum only below the bench
-      the leading drum left;
-    - :math:`F_c = K_c\,\mathrm{ratio}\,\eta(x)\,\eta_p(y)\, s_j g_j h\, m + F_{edge} g_j`
-      (:math:`\eta_p` the ply multiplier, coal only),
-      :math:`F_n = r_n F_c` with :math:`r_n` of the material plus wear; material at the
-      tip from its height against the roof and floor horizons;
+      position against the sump taper, and for the trailing drum the part of the chip
+      still below the bench the leading drum left, faded by breakout to that free
+      surface (:func:`bench_chip`);
+    - :math:`F_c = K_c\,\eta(x)\,s_j g_j h\, m\,[\eta_p(y)\,\phi_{coal} + \sum
+      \mathrm{ratio}\,\phi_{rock}] + F_{edge} g_j \min(h/h_e, 1)` with :math:`\phi` the
+      shares of the chip's depth in coal and in roof or floor rock (:math:`\eta_p` the
+      ply multiplier, coal only; :math:`\eta, \eta_p` interpolated at the tip), and
+      :math:`F_n` the sum of each part times its material's :math:`r_n`, plus wear;
+      the edge force builds up over the first :math:`h_e` of chip;
     - the pick force on the drum, global axes, is
       :math:`F_c \sigma (\sin\theta_i, -\cos\theta_i) - F_n (\cos\theta_i, \sin\theta_i)`
       (:math:`\sigma` the rotation sense), and :math:`T_c \mathrel{+}= R F_c \sigma`.
@@ -381,33 +433,63 @@ def cut_drum(d: int, X_c: float, Y_c: float, theta_d: float, t: float, leading: 
         y_t = Y_c + R * si_g
         if not leading:
             bench, _ = grid_interp(face[F_BENCH], x_t, cv)
-            if y_t >= bench:
+            h = bench_chip(bench - y_t, h, si_g, c_i, cv[C_BREAKOUT])
+            if h <= 0.0:
                 continue
         ig = grid_index(x_t, cv, n_grid)
         roof, _ = grid_interp(face[F_ROOF], x_t, cv)
         floor, _ = grid_interp(face[F_FLOOR], x_t, cv)
-        ratio = 1.0
-        r_n = cv[C_RN_COAL]
-        if y_t > roof:
+        # Rock share of the chip. The chip is the layer from the tip inwards by ``h``, so
+        # it spans the heights between ``y_t`` and ``y_t - h sin(theta_i)``; where it
+        # straddles a horizon, its rock part is cut at the rock's K_c and r_n and the
+        # rest as coal. The cut cross-section thus passes from coal to rock as the
+        # pick crosses a horizon (the volume in a band of thickness delta stays delta/D
+        # of the cut, domain-facts 2.4) instead of the whole chip switching with its tip.
+        y_in = y_t - h * si_g
+        y_hi = max(y_t, y_in)
+        y_lo = min(y_t, y_in)
+        span = y_hi - y_lo
+        rock_roof = 0.0
+        rock_floor = 0.0
+        ratio_roof = 1.0
+        ratio_floor = 1.0
+        if y_hi > roof:
             code = face[F_ROOF_MAT, ig]
-            ratio = cv[C_RATIO2] if code > 1.5 else cv[C_RATIO1]
-            r_n = cv[C_RN_ROCK]
+            ratio_roof = cv[C_RATIO2] if code > 1.5 else cv[C_RATIO1]
+            rock_roof = min((y_hi - roof) / span, 1.0) if span > 0.0 else 1.0
             if y_t - roof > roof_depth:
                 roof_depth = y_t - roof
                 roof_mat = code
-        elif y_t < floor:
+        if y_lo < floor:
             code = face[F_FLOOR_MAT, ig]
-            ratio = cv[C_RATIO2] if code > 1.5 else cv[C_RATIO1]
-            r_n = cv[C_RN_ROCK]
+            ratio_floor = cv[C_RATIO2] if code > 1.5 else cv[C_RATIO1]
+            rock_floor = min((floor - y_lo) / span, 1.0) if span > 0.0 else 1.0
             if floor - y_t > floor_depth:
                 floor_depth = floor - y_t
                 floor_mat = code
-        K = cv[C_KC] * ratio * face[F_HARD, ig]
-        if ratio == 1.0:
+        coal = max(1.0 - rock_roof - rock_floor, 0.0)
+        # Hardness fields interpolated at the tip (continuous; they are already averaged
+        # over a pick's breakage zone, sim.geology), not looked up cell by cell. The ply
+        # multiplier is the coal's own.
+        hard, _ = grid_interp(face[F_HARD], x_t, cv)
+        chip = cv[C_KC] * hard * line_w[j] * h * pk[K_MULT, d, i] * g
+        F_coal = 0.0
+        if coal > 0.0:
             floor_plan, _ = grid_interp(face[F_FLOOR_PLAN], x_t, cv)
-            K *= face[F_PLY, grid_index(cv[C_GX0] + y_t - floor_plan, cv, n_grid)]
-        F_c = K * line_w[j] * g * h * pk[K_MULT, d, i] + cv[C_FEDGE] * g
-        F_n = (r_n + r_n_wear) * F_c
+            ply, _ = grid_interp(face[F_PLY], cv[C_GX0] + y_t - floor_plan, cv)
+            F_coal = chip * ply * coal
+        F_rock = chip * (ratio_roof * rock_roof + ratio_floor * rock_floor)
+        # Edge (rubbing) force: carried by the part of the conical tip in contact with the
+        # coal, which grows with the chip until the tip is buried (``C_EDGE_H``), so it
+        # builds up from zero as the chip does (and fades with it at the bench) instead of
+        # switching on and off with the engagement. Its radial ratio is the tip's.
+        e_h = cv[C_EDGE_H]
+        F_e = cv[C_FEDGE] * g * (min(h / e_h, 1.0) if e_h > 0.0 else 1.0)
+        in_rock = y_t > roof or y_t < floor
+        r_n_tip = cv[C_RN_ROCK] if in_rock else cv[C_RN_COAL]
+        F_c = F_coal + F_rock + F_e
+        F_n = (cv[C_RN_COAL] * F_coal + cv[C_RN_ROCK] * F_rock + r_n_tip * F_e
+               + r_n_wear * F_c)
         Fx += F_c * sigma * si_g - F_n * ci_g
         Fy += -F_c * sigma * ci_g - F_n * si_g
         Tc += R * F_c * sigma

@@ -16,7 +16,8 @@ the global frame: ``x`` along the face (0 at the maingate), ``y`` up.
 - Coal hardness is a lognormal multiplier with coefficient of variation ``hardness_cov``
   (domain-facts 2.3), split between the seam's plies (layers across the cutting height,
   ``ply_share`` of the log-variance, ``ply_thickness`` thick) and a field along the face
-  (correlation length ``hardness_length``, drawn anew for every web).
+  (correlation length ``hardness_length``, drawn anew for every web). Both are stored
+  as a pick sees them: averaged over its breakage zone (:data:`PICK_AVERAGING_M`).
 """
 
 from __future__ import annotations
@@ -88,12 +89,39 @@ def _band_shape(x: np.ndarray, band: Band, taper: float) -> np.ndarray:
     return 0.5 - 0.5 * np.cos(math.pi * np.minimum(up, down))
 
 
+#: Length of coal a pick's force averages (boxcar-equivalent width) [m]: the breakage
+#: zone of one chip, crushed zone and chip, which reaches the breakout length ahead of
+#: the tip (:data:`sim.machine.BREAKOUT_CHIPS` = 4 chip thicknesses of a mean chip of
+#: about 45-60 mm at 6 m/min).
+PICK_AVERAGING_M = 0.2
+
+
+def _smoothing_weights(step: float, width: float) -> np.ndarray:
+    """Gaussian weights (unit sum) with the second moment of a ``width`` boxcar."""
+    sd = width / math.sqrt(12.0) / step
+    if sd < 1e-3:
+        return np.ones(1)
+    half = max(1, math.ceil(3.0 * sd))
+    k = np.arange(-half, half + 1)
+    w = np.exp(-0.5 * (k / sd) ** 2)
+    return np.asarray(w / w.sum())
+
+
 def _lognormal_ar1(n: int, step: float, length: float, log_var: float,
-                   rng: np.random.Generator) -> np.ndarray:
+                   rng: np.random.Generator, average: float = 0.0) -> np.ndarray:
     r"""Unit-mean lognormal field on a grid: AR(1) Gaussian, exponential correlation.
 
     :math:`g_i = \rho g_{i-1} + \sqrt{1-\rho^2}\,\epsilon_i`, :math:`\rho = e^{-\Delta/\ell}`,
-    then :math:`\eta = \exp(\sigma g - \sigma^2/2)` with :math:`\sigma^2` = ``log_var``.
+    averaged over ``average`` metres (:func:`_smoothing_weights`) and rescaled to unit
+    variance, then :math:`\eta = \exp(\sigma g - \sigma^2/2)` with :math:`\sigma^2` =
+    ``log_var``.
+
+    Why the average: a pick's force is set by the coal it breaks, its crushed zone and
+    chip, not by the hardness at a point, so what the picks see is the field averaged
+    over that zone. The exponential (Ornstein-Uhlenbeck) field itself is rough at every
+    scale: looked up point by point, its increments over a few centimetres of tip travel
+    would put content at high drum orders that no cut coal shows. The rescaling keeps
+    ``hardness_cov`` the CoV of the hardness the picks see.
     """
     sigma = math.sqrt(log_var)
     rho = math.exp(-step / length)
@@ -104,6 +132,12 @@ def _lognormal_ar1(n: int, step: float, length: float, log_var: float,
     # A first-order recursion: a short loop over the grid (a few thousand cells).
     for i in range(1, n):
         g[i] = rho * g[i - 1] + a * eps[i]
+    w = _smoothing_weights(step, average)
+    if w.size > 1:
+        half = w.size // 2
+        g = np.convolve(np.pad(g, half, mode="reflect"), w, mode="valid")
+        lag = np.abs(np.subtract.outer(np.arange(w.size), np.arange(w.size)))
+        g /= math.sqrt(float(w @ (rho ** lag) @ w))   # variance of the averaged AR(1)
     return np.asarray(np.exp(sigma * g - 0.5 * sigma * sigma))
 
 
@@ -116,7 +150,7 @@ def hardness_profile(n: int, params: ShearerParams, rng: np.random.Generator) ->
     """
     log_var = math.log1p(params.cutting.hardness_cov**2) * (1.0 - params.geology.ply_share)
     return _lognormal_ar1(n, params.geology.grid_step, params.cutting.hardness_length,
-                          log_var, rng)
+                          log_var, rng, PICK_AVERAGING_M)
 
 
 def ply_profile(n: int, params: ShearerParams, rng: np.random.Generator) -> np.ndarray:
@@ -129,7 +163,7 @@ def ply_profile(n: int, params: ShearerParams, rng: np.random.Generator) -> np.n
     """
     log_var = math.log1p(params.cutting.hardness_cov**2) * params.geology.ply_share
     return _lognormal_ar1(n, params.geology.grid_step, params.geology.ply_thickness,
-                          log_var, rng)
+                          log_var, rng, PICK_AVERAGING_M)
 
 
 def random_bands(params: ShearerParams, rng: np.random.Generator) -> tuple[Band, ...]:

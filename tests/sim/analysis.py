@@ -45,3 +45,21 @@ def harmonic_peaks(x: np.ndarray, dt: float, base_rad_s: float, n: int) -> np.nd
     peaks = np.array([spec[(w > k * base_rad_s - half) & (w < k * base_rad_s + half)].max()
                       for k in range(1, n + 1)])
     return np.asarray(peaks / peaks.max())
+
+
+def order_residual(x: np.ndarray, angle: np.ndarray, window: int,
+                   orders: range = range(2, 15, 2)) -> float:
+    """What is neither slow nor periodic in ``angle`` at ``orders``, over the mean.
+
+    ``x`` is cut into consecutive windows of ``window`` samples; in each one a constant
+    plus ``cos, sin(k angle)`` for every ``k`` in ``orders`` is fitted by least squares.
+    Returns the standard deviation of all the windows' residuals over ``|mean(x)|``.
+    """
+    residuals = []
+    for start in range(0, x.size - window + 1, window):
+        xs, th = x[start:start + window], angle[start:start + window]
+        basis = [np.ones(window)] + [f(k * th) for k in orders for f in (np.cos, np.sin)]
+        X = np.column_stack(basis)
+        coef = np.linalg.lstsq(X, xs, rcond=None)[0]
+        residuals.append(xs - X @ coef)
+    return float(np.concatenate(residuals).std() / abs(x.mean()))

@@ -15,7 +15,7 @@ from tests.conftest import assert_close
 from tests.sim.conftest import SEED, record
 
 _SIM_KERNELS = ("spd_solve", "grid_index", "grid_interp", "drum_centres", "arm_command",
-                "cut_drum", "derivative", "integrate_block")
+                "ramp_integral", "bench_chip", "cut_drum", "derivative", "integrate_block")
 _MODEL_KERNELS = {"mass_matrix": plant, "rhs": plant, "accel_map": measurement,
                   "h_eps_jacobians": measurement}
 
