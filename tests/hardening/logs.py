@@ -107,15 +107,19 @@ def truncate(path: Path, dst: Path, size: int) -> Path:
 
 
 def rewrite(src: Path, dst: Path, *, summary: bool = True, indexes: bool = True,
-            add: Callable[[Writer], None] | None = None) -> Path:
+            add: Callable[[Writer], None] | None = None, crcs: bool = True,
+            compress: bool = True, chunk_size: int = 1024 * 1024) -> Path:
     """Copy a log with the ``mcap`` package's writer, optionally without summary or
-    message indexes (as some recorders write them); ``add(writer)`` may add channels."""
+    message indexes (as some recorders write them); ``add(writer)`` may add channels.
+    ``crcs=False, compress=False`` make a seed for fuzzing: mutations then reach the
+    records and messages instead of failing a checksum."""
     with src.open("rb") as f, dst.open("wb") as g:
         reader = make_reader(f)
-        w = Writer(g, compression=CompressionType.ZSTD,
+        w = Writer(g, chunk_size=chunk_size,
+                   compression=CompressionType.ZSTD if compress else CompressionType.NONE,
                    index_types=IndexType.ALL if indexes else IndexType.NONE,
                    repeat_channels=summary, repeat_schemas=summary,
-                   use_statistics=summary, use_summary_offsets=summary)
+                   use_statistics=summary, use_summary_offsets=summary, enable_crcs=crcs)
         w.start(profile="ros2", library="tests.hardening")
         schemas: dict[int, int] = {}
         channels: dict[int, int] = {}

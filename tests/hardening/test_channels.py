@@ -106,3 +106,17 @@ def test_not_a_shearer_log(shearer: Invoke, tmp_path: Path) -> None:
         ch = w.add_channel("/camera/exposure", "shearer_msgs/msg/Inclinometer")
         w.write_columns(ch, T0_NS + np.arange(10, dtype=np.int64), {"pitch_rad": np.zeros(10)})
     assert "not a shearer log" in error_line(estimate(shearer, log, tmp_path / "e", code=3))
+
+
+def test_shearer_debug_shows_the_exception(span: Span, tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from estimator.errors import MissingChannelError
+    from shearer_cli.main import app
+
+    log = write(tmp_path / "log.mcap", {k: v for k, v in span.items() if k != "/strain"})
+    args = ["estimate", str(log), "-o", str(tmp_path / "est"), "-q"]
+    r = CliRunner().invoke(app, args, env={"SHEARER_DEBUG": "1"})
+    assert isinstance(r.exception, MissingChannelError)
+    r = CliRunner().invoke(app, args, env={"SHEARER_DEBUG": "0"})
+    assert r.exit_code == 3 and r.exception is not None and isinstance(r.exception, SystemExit)

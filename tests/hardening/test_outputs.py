@@ -133,3 +133,9 @@ def test_calibrate_outputs(shearer: Invoke, healthy_log: Path, tmp_path: Path) -
     assert out.read_text() == "# the calibration of last week\n"
     r = shearer("calibrate", tmp_path / "none.mcap", "-o", tmp_path / "x.toml", "-q", code=3)
     assert "no such file" in error_line(r)
+    bad = tmp_path / "machine.toml"
+    bad.write_text("[chassis\nM_c = 1.0\n")
+    r = shearer("calibrate", healthy_log, "-o", tmp_path / "x.toml", "--params", bad, "-q",
+                code=3)
+    assert "machine.toml: not valid TOML" in error_line(r) and "line 1" in error_line(r)
+    assert not (tmp_path / "x.toml").exists()
