@@ -19,12 +19,12 @@ r"""Named scenarios: deterministic for a seed, built from the machine parameters
     picks as a Poisson process (``[faults].lost_pick_rate`` per drum per shift) and slow
     pick wear (``r_n`` rising with the cutting energy).
 
-``calibration`` (default 540 s)
+``calibration`` (default 576 s)
     The manoeuvres of the strain-gauge calibration (docs/calibration.md). (1) Flitting at
     0.3 m/s with the drums off and stopped (no cutting loads) while the haulage drives'
-    load-share bias steps through 0, +40, 0, -40, +80, -80, 0 kN (one drive +dF, the
-    other -dF, 12 s each, same total force): the chassis strain then changes by exactly
-    the change in ``F_hr - F_hl`` (Eq. 24), which fixes ``K_eps_c``. (2) The machine
+    load-share bias steps through 0, +40, 0, -40, +80, -80, 0, +160, -160, 0 kN (one
+    drive +dF, the other -dF, 12 s each, same total force): the chassis strain then
+    changes by exactly the change in ``F_hr - F_hl`` (Eq. 24), which fixes ``K_eps_c``. (2) The machine
     stops, the drums spin up, the arms re-range for cutting towards -x (left drum
     leading), and it sumps at half speed into the coal ahead and cuts at 6 m/min for
     150 s; (3) it stops, re-ranges for +x (right drum leading), sumps and cuts again for
@@ -132,7 +132,7 @@ class Scenario:
 _DEFAULTS: dict[str, float] = {
     "plain-coal": 120.0,
     "shift": 0.0,        # [shift].duration
-    "calibration": 540.0,
+    "calibration": 576.0,
     "demo": 180.0,
 }
 
@@ -220,7 +220,9 @@ def _demo(params: ShearerParams, duration: float, seed: int) -> Scenario:
 
 def _calibration(params: ShearerParams, duration: float, seed: int) -> Scenario:
     h = params.haulage
-    levels_kn = (0.0, 40.0, 0.0, -40.0, 80.0, -80.0, 0.0)
+    # The last three steps are the large ones: they carry most of the information on
+    # K_eps_c, whose error the arm gains inherit (about one for one).
+    levels_kn = (0.0, 40.0, 0.0, -40.0, 80.0, -80.0, 0.0, 160.0, -160.0, 0.0)
     hold = 12.0
     t_bias0 = 20.0
     cmds = [Command(0.0, 0.0, False, False), Command(2.0, h.flit_speed, False, False)]
