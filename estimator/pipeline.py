@@ -165,9 +165,11 @@ def _check_channels(reader: LogReader) -> None:
     need = required_topics()
     missing = [t for t in need if t not in have]
     if missing and reader.damage is not None:
+        what = ("none of the shearer channels is readable" if len(missing) == len(need) else
+                f"missing channel{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
         raise DamagedInputError(
-            f"{reader.path}: missing channel{'s' if len(missing) > 1 else ''} "
-            f"{', '.join(missing)}, and the log is damaged ({reader.damage.problems[0]})")
+            f"{reader.path}: {what}, and the log is damaged (its data may have been in the "
+            f"lost part): {reader.damage.problems[0]}")
     if len(missing) == len(need):
         raise NotAShearerLogError(
             f"{reader.path}: not a shearer log (none of the channels {', '.join(need)})")
@@ -176,6 +178,10 @@ def _check_channels(reader: LogReader) -> None:
             f"{reader.path}: missing channel{'s' if len(missing) > 1 else ''} "
             f"{', '.join(missing)}")
     empty = [t for t in need if reader.channels[t].message_count == 0]
+    if empty and reader.damage is not None:
+        raise DamagedInputError(
+            f"{reader.path}: channel {empty[0]} has no readable messages, and the log is "
+            f"damaged (they may have been in the lost part): {reader.damage.problems[0]}")
     if empty:
         raise MissingChannelError(f"{reader.path}: channel {empty[0]} has no messages")
     for topic, fields in _fields_by_topic().items():

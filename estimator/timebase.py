@@ -268,7 +268,7 @@ class TimeAudit:
                 lines.append(f"{topic}: {c.duplicates} samples with a duplicated log time "
                              "dropped (the first of each kept)")
         for group in _grouped(self.overlaps()):
-            a, b = group[0].start_ns, group[0].end_ns
+            a, b = min(o.start_ns for o in group), max(o.end_ns for o in group)
             n = sum(o.samples for o in group)
             back = max((b - a) / _NS - 2 * BIN_S, BIN_S)   # less the margins
             lines.append(
@@ -278,7 +278,7 @@ class TimeAudit:
                 "them is used")
         dropouts = _grouped(self.dropouts())
         for group in dropouts[:max_lines]:
-            a, b = group[0].start_ns, group[0].end_ns
+            a, b = group[0].start_ns, group[0].end_ns   # the earliest-starting channel's
             every = len({d.topic for d in group}) == len(self.channels)
             why = ("every channel: a recording gap, or the clock jumped forward; prediction "
                    "only" if every else "prediction from the other channels")
@@ -327,12 +327,18 @@ class TimeAudit:
 
 
 def _grouped(spans: Sequence[TimeSpan]) -> list[list[TimeSpan]]:
-    """Spans of different channels that start and end within half a second of each other."""
-    half = _NS // 2
+    """Spans of different channels that cover mostly the same time, together.
+
+    A span joins a group if at least half of it, or of the group's first span, lies in
+    that first span's interval (channels at different rates see one event with edges
+    a few samples or a bin apart).
+    """
     groups: list[list[TimeSpan]] = []
     for s in sorted(spans, key=lambda x: (x.start_ns, x.topic)):
         for g in groups:
-            if abs(s.start_ns - g[0].start_ns) < half and abs(s.end_ns - g[0].end_ns) < half:
+            a, b = g[0].start_ns, g[0].end_ns
+            common = min(b, s.end_ns) - max(a, s.start_ns)
+            if common > 0 and 2 * common >= min(b - a, s.end_ns - s.start_ns):
                 g.append(s)
                 break
         else:

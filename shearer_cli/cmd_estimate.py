@@ -110,7 +110,8 @@ def _report(log: Path, result: EstimateResult, *, quiet: bool) -> None:
     if result.damaged:
         head, *problems = result.damaged.splitlines()
         a, b = ((t - t_ref) * 1e-9 for t in result.span_ns)
-        warn(f"{head}; estimated the readable part, {a:.1f} s to {b:.1f} s "
+        ends = "" if result.times is None else _channel_ends(result, t_ref)
+        warn(f"{head}; estimated the readable part, {a:.1f} s to {b:.1f} s{ends} "
              "(`shearer recover` writes a repaired copy)")
         for p in problems[:5]:
             typer.echo(f"  {p.strip()}", err=True)
@@ -124,3 +125,15 @@ def _report(log: Path, result: EstimateResult, *, quiet: bool) -> None:
         code = ExitCode.DIVERGED
     if code != ExitCode.OK:
         raise typer.Exit(int(code))
+
+
+def _channel_ends(result: EstimateResult, t_ref: int) -> str:
+    """Which channel ends first, if the readable channels end at different times."""
+    assert result.times is not None
+    ends = {t: c.last_ns for t, c in result.times.channels.items() if c.samples}
+    first = min(ends, key=ends.__getitem__)
+    spread = (max(ends.values()) - ends[first]) * 1e-9
+    if spread < 1.0:
+        return ""
+    return (f" (the readable part of {first} ends first; other channels go on to "
+            f"{(max(ends.values()) - t_ref) * 1e-9:.1f} s)")
