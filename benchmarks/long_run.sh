@@ -47,7 +47,7 @@ for step in $STEPS; do
         report)
             if shearer report --help > /dev/null 2>&1; then
                 measure report shearer report "$OUT/shift.estimate.parquet" \
-                    -o "$OUT/report" --force
+                    --log "$OUT/shift.mcap" --out-dir "$OUT/report" --force --quiet
             else
                 echo "report     (no \`shearer report\` command yet: skipped)" | tee -a "$SUMMARY"
             fi ;;

@@ -139,3 +139,22 @@ def test_calibrate_outputs(shearer: Invoke, healthy_log: Path, tmp_path: Path) -
                 code=3)
     assert "machine.toml: not valid TOML" in error_line(r) and "line 1" in error_line(r)
     assert not (tmp_path / "x.toml").exists()
+
+
+def test_report_inputs_and_outputs(shearer: Invoke, healthy_estimate: Path,
+                                   tmp_path: Path) -> None:
+    parquet = Path(f"{healthy_estimate}.parquet")
+    out = tmp_path / "rep"
+    shearer("report", parquet, "--out-dir", out, "-q", code=0)
+    r = shearer("report", parquet, "--out-dir", out, "-q", code=2)
+    assert "already exists" in error_line(r) and "--force" in error_line(r)
+    assert "no such file" in error_line(
+        shearer("report", tmp_path / "none.parquet", "-q", code=3))
+    junk = tmp_path / "junk.parquet"
+    junk.write_text("not a table")
+    assert "not a Parquet file" in error_line(shearer("report", junk, "-q", code=3))
+    bad = tmp_path / "machine.toml"
+    bad.write_text("[chassis\n")
+    r = shearer("report", parquet, "--out-dir", tmp_path / "rep2", "--params", bad, "-q",
+                code=3)
+    assert "machine.toml: not valid TOML" in error_line(r)
