@@ -64,8 +64,9 @@ BIN_S = 0.5
 #: A bin holding more than ``OVERLAP_FACTOR * typical + 2`` samples holds two stretches
 #: of recording.
 OVERLAP_FACTOR = 1.5
-#: At most this many events of one kind are listed per channel (all are counted).
-MAX_LISTED = 50
+#: At most this many clock jumps are kept per channel, and dropouts listed per channel
+#: in the output metadata (all are counted; every dropout is flagged per step).
+MAX_LISTED = 200
 
 _NS = 1_000_000_000
 
@@ -153,7 +154,7 @@ def audit_channel(topic: str, t_ns: NDArray[np.int64],
     out.duplicates = int(repeats.size)
     gaps = np.flatnonzero(d > round(DROPOUT_S * _NS))
     out.n_dropouts = int(gaps.size)
-    out.dropouts = [TimeSpan(topic, int(t[i]), int(t[i + 1])) for i in gaps[:MAX_LISTED]]
+    out.dropouts = [TimeSpan(topic, int(t[i]), int(t[i + 1])) for i in gaps]
     if stamp_ns is not None:
         off = np.asarray(stamp_ns, dtype=np.int64) - t
         steps = np.flatnonzero(np.abs(np.diff(off)) > round(CLOCK_STEP_S * _NS))
@@ -285,12 +286,9 @@ class TimeAudit:
             lines.append(f"{self._names(group)}: no data for {(b - a) / _NS:.1f} s from "
                          f"{at(a)} (dropout; {why})")
         if len(dropouts) > max_lines:
-            lines.append(f"... and {len(dropouts) - max_lines} more dropouts (all in the "
-                         "output metadata 'dropouts')")
-        n_listed = sum(c.n_dropouts - len(c.dropouts) for c in self.channels.values())
-        if n_listed:
-            lines.append(f"... and {n_listed} dropouts beyond the first {MAX_LISTED} of a "
-                         "channel")
+            lines.append(f"... and {len(dropouts) - max_lines} more dropouts (every one "
+                         "flagged in the output column 'dropout'; metadata 'dropouts' lists "
+                         f"up to {MAX_LISTED} a channel)")
         for topic, c in sorted(self.channels.items()):
             if c.n_clock_jumps:
                 j = c.clock_jumps[0]
@@ -316,7 +314,10 @@ class TimeAudit:
                                                              if s.samples else {})}
 
         return {
-            "dropouts": json.dumps([span(d) for d in self.dropouts()]),
+            "dropouts": json.dumps([span(d) for c in self.channels.values()
+                                    for d in c.dropouts[:MAX_LISTED]]),
+            "dropout_counts": json.dumps({k: c.n_dropouts for k, c in self.channels.items()
+                                          if c.n_dropouts}),
             "clock_overlaps": json.dumps([span(o) for o in self.overlaps()]),
             "clock_jumps": json.dumps([
                 {"channel": j.topic, "log_time_ns": j.log_time_ns,
@@ -334,8 +335,10 @@ def _grouped(spans: Sequence[TimeSpan]) -> list[list[TimeSpan]]:
     a few samples or a bin apart).
     """
     groups: list[list[TimeSpan]] = []
+    open_groups: list[list[TimeSpan]] = []    # those whose first span may still overlap
     for s in sorted(spans, key=lambda x: (x.start_ns, x.topic)):
-        for g in groups:
+        open_groups = [g for g in open_groups if g[0].end_ns > s.start_ns]
+        for g in open_groups:
             a, b = g[0].start_ns, g[0].end_ns
             common = min(b, s.end_ns) - max(a, s.start_ns)
             if common > 0 and 2 * common >= min(b - a, s.end_ns - s.start_ns):
@@ -343,15 +346,27 @@ def _grouped(spans: Sequence[TimeSpan]) -> list[list[TimeSpan]]:
                 break
         else:
             groups.append([s])
+            open_groups.append(groups[-1])
     return groups
 
 
 def mask_steps(spans: Sequence[TimeSpan], bits: Mapping[str, int],
                t_ns: NDArray[np.int64]) -> NDArray[np.int32]:
-    """Bitmask per step time: bit ``bits[topic]`` set where ``topic`` is in a span."""
+    """Bitmask per step time: bit ``bits[topic]`` set where ``topic`` is in a span.
+
+    ``O(n log m)`` for ``n`` steps and ``m`` spans: a long shift may hold thousands.
+    """
     out = np.zeros(t_ns.shape, dtype=np.int32)
+    by_topic: dict[str, list[TimeSpan]] = {}
     for s in spans:
-        inside = (t_ns >= s.start_ns) & (t_ns < s.end_ns)
-        if inside.any():
-            out[inside] |= np.int32(1 << bits[s.topic])
+        by_topic.setdefault(s.topic, []).append(s)
+    for topic, group in by_topic.items():
+        group.sort(key=lambda x: x.start_ns)
+        starts = np.array([g.start_ns for g in group], dtype=np.int64)
+        # spans of one channel may overlap (a dropout inside a clock overlap): the
+        # running maximum of the ends covers every span that started before t
+        ends = np.maximum.accumulate(np.array([g.end_ns for g in group], dtype=np.int64))
+        k = np.searchsorted(starts, t_ns, side="right") - 1
+        inside = (k >= 0) & (t_ns < ends[np.maximum(k, 0)])
+        out[inside] |= np.int32(1 << bits[topic])
     return out

@@ -212,3 +212,22 @@ def test_unwrap_bridges_a_dropout_of_many_turns() -> None:
     assert np.abs((plain - plain[0]) - (theta[keep] - theta[keep][0])).max() > 1.0
     np.testing.assert_allclose(unwrap_angle(np.mod(theta, 2 * np.pi), t, omega) - theta[0],
                                theta - theta[0], atol=1e-9)
+
+
+def test_a_flapping_sensor_stays_cheap_and_fully_flagged() -> None:
+    from estimator.timebase import TimeAudit, mask_steps
+
+    t = np.arange(0.0, 3600.0, 0.01)                 # an hour at 100 Hz, 1 s on, 0.6 s off
+    t_ns = T0_NS + np.round(t[(t % 1.6) < 1.0] * S).astype(np.int64)
+    found = audit_channel("/cutter", t_ns)
+    assert found.n_dropouts == len(found.dropouts) == 2249
+    audit = TimeAudit({"/cutter": found})
+    lines = audit.describe(max_lines=5)
+    assert len(lines) == 6 and lines[-1].startswith("... and 2244 more dropouts")
+    steps = T0_NS + np.arange(0, 3600 * S, S // 50, dtype=np.int64)
+    mask = mask_steps(audit.dropouts(), {"/cutter": 2}, steps)
+    silent = np.zeros(steps.size, dtype=bool)
+    for d in found.dropouts:
+        silent |= (steps >= d.start_ns) & (steps < d.end_ns)
+    np.testing.assert_array_equal(mask == 4, silent)
+    assert len(json.loads(audit.metadata()["dropouts"])) == 200
