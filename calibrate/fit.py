@@ -38,8 +38,8 @@ dependent variable: the smoothed estimate is (near enough) the conditional mean 
 force given the other sensors, so its error is uncorrelated with it and the slope is
 unbiased (regression calibration), whereas regressing the force on the strain would
 attenuate it. The estimation error is correlated in time, so the standard deviation is
-cluster-robust over blocks of :data:`BLOCK_S` (the sandwich estimator with one cluster
-a block), never smaller than the white strain noise alone implies.
+the sandwich estimate over blocks of :data:`BLOCK_S` (neighbouring blocks' covariance
+included), never smaller than the white strain noise alone implies.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ from scipy.optimize import least_squares
 
 from .errors import CalibrationError
 
-__all__ = ["BLOCK_S", "REJECT_SIGMA", "GainFit", "fit_arm_gain", "fit_chassis_gain",
+__all__ = ["AVERAGE_S", "BLOCK_S", "REJECT_SIGMA", "GainFit", "fit_arm_gain", "fit_chassis_gain",
            "robust_scale"]
 
 FloatArray = NDArray[np.float64]
@@ -62,8 +62,11 @@ FloatArray = NDArray[np.float64]
 REJECT_SIGMA = 5.0
 #: Huber tuning constant (95 % efficiency on Gaussian noise).
 HUBER_K = 1.345
-#: Cluster length for the arm-gain uncertainty [s].
-BLOCK_S = 5.0
+#: Cluster length for the arm-gain uncertainty [s]: several correlation times of the
+#: estimation error (its block means are about independent from 5 s on).
+BLOCK_S = 10.0
+#: The estimated arm forces are averaged over this long before the arm-gain fit [s].
+AVERAGE_S = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -157,8 +160,17 @@ def fit_chassis_gain(D: FloatArray, eps: FloatArray, t_s: FloatArray,
 
 
 def fit_arm_gain(strain: FloatArray, axial_n: FloatArray, t_s: FloatArray, *,
-                 zero: float, zero_sd: float, strain_sd: float) -> GainFit:
+                 zero: float, zero_sd: float, strain_sd: float,
+                 average_s: float | None = None) -> GainFit:
     r"""Fit an arm gain from raw strain samples and the estimated axial arm force.
+
+    The samples are screened one by one (Huber fit, :data:`REJECT_SIGMA`), then the
+    estimated force is averaged over blocks of ``average_s`` (:data:`AVERAGE_S`) and the
+    strain regressed on those block means through the origin. Why average: the
+    estimation error is mostly at the drum harmonics and largely independent of the
+    true force, so at the full rate it acts like noise in the regressor and attenuates
+    the slope by ``var(error) / mean(force^2)`` (about 0.04 % here); the block means
+    keep the force level, which carries the gain, and drop most of that error.
 
     Parameters
     ----------
@@ -167,12 +179,15 @@ def fit_arm_gain(strain: FloatArray, axial_n: FloatArray, t_s: FloatArray, *,
     axial_n : ndarray, shape (n,)
         Estimated axial arm force at the same times [N] (Eq. 24, row 2 or 3).
     t_s : ndarray, shape (n,)
-        Sample times [s] (for the blocks of the uncertainty).
+        Sample times [s] (for the averaging and the blocks of the uncertainty).
     zero, zero_sd : float
         Gauge zero [unit strain] (drums off) and its standard deviation.
     strain_sd : float
         Sensor noise of one strain sample [unit strain].
+    average_s : float, optional
+        Averaging length [s] (:data:`AVERAGE_S`); 0 fits the samples themselves.
     """
+    average = AVERAGE_S if average_s is None else average_s
     y = strain - zero
     x = axial_n
     sd = np.full_like(y, strain_sd)
@@ -180,22 +195,33 @@ def fit_arm_gain(strain: FloatArray, axial_n: FloatArray, t_s: FloatArray, *,
         raise CalibrationError("too few cutting samples to fit an arm gain")
     _g, inl = _robust_linear(x[:, None], y, sd)
     x, y, t = x[inl], y[inl], t_s[inl]
-    sxx = float(x @ x)
-    g = float(x @ y) / sxx
-    e = y - g * x
-    # Cluster-robust (sandwich) variance of g over blocks of BLOCK_S.
-    block = np.floor((t - t[0]) / BLOCK_S).astype(np.int64)
-    score = np.bincount(block, weights=x * e)
+    if average > 0:
+        _, avg = np.unique(np.floor(t / average).astype(np.int64), return_inverse=True)
+        n_a = np.bincount(avg).astype(np.float64)
+        x_a = np.bincount(avg, weights=x) / n_a
+        y_a = np.bincount(avg, weights=y) / n_a
+        t_a = np.bincount(avg, weights=t) / n_a
+    else:
+        n_a, x_a, y_a, t_a = np.ones_like(x), x, y, t
+    sxx = float(n_a @ x_a**2)
+    g = float(n_a @ (x_a * y_a)) / sxx
+    e = y_a - g * x_a
+    # Sandwich variance of g from the scores of blocks of BLOCK_S, with the covariance
+    # of neighbouring blocks (Newey-West, Bartlett weight 1/2) for the error correlated
+    # across a block border, and the small-sample factor n_b / (n_b - 1).
+    block = np.floor((t_a - t_a[0]) / BLOCK_S).astype(np.int64)
+    score = np.bincount(block, weights=n_a * x_a * e)
     n_b = int(np.count_nonzero(np.bincount(block)))
-    var_cluster = float(score @ score) / sxx**2 * n_b / max(n_b - 1, 1)
+    meat = float(score @ score) + float(score[1:] @ score[:-1])
+    var_cluster = max(meat, 0.0) / sxx**2 * n_b / max(n_b - 1, 1)
     var_noise = strain_sd**2 / sxx
-    var_zero = (float(x.sum()) / sxx * zero_sd) ** 2
+    var_zero = (float(n_a @ x_a) / sxx * zero_sd) ** 2
     var_g = max(var_cluster, var_noise) + var_zero
     K = 1.0 / g
     # sigma_K = sigma_g / g^2 (first order: K = 1 / g).
     to_K = K * K
+    rms = float(np.sqrt(np.mean((y - g * x) ** 2))) * K
     return GainFit(K, float(np.sqrt(var_g)) * to_K, float(np.sqrt(var_cluster)) * to_K,
-                   float(np.sqrt(var_noise)) * to_K, float(np.sqrt(np.mean(e**2))) * K,
-                   int(inl.sum()), int((~inl).sum()),
+                   float(np.sqrt(var_noise)) * to_K, rms, int(inl.sum()), int((~inl).sum()),
                    {"zero_microstrain": zero * 1e6, "blocks": float(n_b),
                     "sigma_zero": float(np.sqrt(var_zero)) * to_K})

@@ -9,11 +9,13 @@ The procedure (docs/calibration.md has the crew's steps and why):
    with both sides measured (haulage drive forces, raw chassis strain).
    :func:`calibrate.fit.fit_chassis_gain` fits it over window means of the held levels.
    The drums-off stretches also give the arm gauges' zeros.
-2. **Steady cutting** fixes ``K_eps_l`` and ``K_eps_r``. With ``K_eps_c`` known, the
-   state measurements plus the chassis strain make all eight forces observable (paper,
-   Sec. 7), so the estimator runs over the cutting with the arm strains left out, and
-   the raw arm strains are regressed on the estimated axial arm forces
-   (:func:`calibrate.fit.fit_arm_gain`).
+2. **A steady cut in each direction** fixes ``K_eps_l`` and ``K_eps_r``. With
+   ``K_eps_c`` known, the state measurements plus the chassis strain make all eight
+   forces observable (paper, Sec. 7), so the estimator runs over each cut with the arm
+   strains left out, and the raw arm strains are regressed on the estimated axial arm
+   forces (:func:`calibrate.fit.fit_arm_gain`). Ranged up at the roof, the leading
+   arm carries almost no axial force, so each arm's gain comes from the cut in which
+   it trails.
 
 Segments are found from the sensors only (:mod:`calibrate.segments`); no ``/truth``
 channel is ever read.
@@ -303,11 +305,18 @@ def _check_manoeuvres(log: Path, flitting: list[Segment], levels: list[Segment],
             "load-share steps while flitting (held levels of F_hr - F_hl, at least "
             f"{seg.LEVEL_MIN_S:g} s each, spanning {seg.LEVEL_MIN_SPAN_N * 1e-3:.0f} kN or "
             f"more; levels found [kN]: {found}; needed for K_eps_c)")
-    if not any(s.used for s in cutting):
+    directions = {s.direction for s in cutting if s.used}
+    if not directions:
         missing.append(
             f"steady cutting with both drums (at least {seg.CUT_MIN_S:g} s with both drums "
-            "at speed and loaded, the machine moving and the arms still; needed for "
-            "K_eps_l and K_eps_r)")
+            "at speed and loaded, the machine moving and the arms still, in each "
+            "direction; needed for K_eps_l and K_eps_r)")
+    elif len(directions) == 1:
+        other = "-x" if 1 in directions else "+x"
+        missing.append(
+            f"steady cutting towards {other} as well (only the trailing arm, ranged down, "
+            "carries enough axial force: each arm must trail in one cut; needed for the "
+            f"{'left' if other == '+x' else 'right'} arm's K_eps)")
     if missing:
         plural = "s" if len(missing) > 1 else ""
         raise ManoeuvreMissingError(f"{log}: missing manoeuvre{plural}: " + "; ".join(missing)

@@ -1,17 +1,17 @@
 """Simulated calibration logs and their fits, shared by the calibration tests.
 
-Seeds: the machines of seeds 1000, 1001 and 1014 were never looked at while the
-procedure was developed (that used seeds 1-7). They were picked from the simulator's
-gain draws alone (``sim.machine.true_strain_gains``, no fit involved): 1000 has
-K_eps_l 12.6 % below and K_eps_c 9.4 % above nominal, 1014 K_eps_l 12.9 % above, 1001
-all three 5-12 % above. The true gains are read from the log's ``shearer.truth``
-metadata here only, never by the code under test.
+Seeds: machines of seeds from 1000 on were never looked at while the procedure was
+developed (that used seeds 1-7). The two of the default run were picked from the
+simulator's gain draws alone (``sim.machine.true_strain_gains``, no fit involved):
+1000 has K_eps_l 12.6 % below and K_eps_c 9.4 % above nominal, 1014 K_eps_l 12.9 %
+above; the slow tests add 1001-1004 as they come. The true gains are read from the
+log's ``shearer.truth`` metadata here only, never by the code under test.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,8 +26,9 @@ from formats.reader import LogReader as _Reader
 from model.params import ShearerParams, load_params
 from sim import simulate
 
-#: Acceptance machines (see the module docstring).
-SEEDS = (1000, 1001, 1014)
+#: Acceptance machines of the default run, and more for the slow run (module docstring).
+SEEDS = (1000, 1014)
+SLOW_SEEDS = (1001, 1002, 1003, 1004)
 #: The seed whose log also gets a few bad samples (spikes) injected while it is read.
 SPIKED_SEED = 1014
 
@@ -110,22 +111,26 @@ def spiked(spikes: Spikes) -> Iterator[None]:
 
 def make_spikes(path: Path) -> Spikes:
     """A few bad samples: chassis-strain and haulage-force spikes while flitting, arm
-    strain spikes while cutting (times from the sensor log, seeded)."""
+    strain spikes while cutting, 4 in each cut (times from the sensor log, seeded)."""
     rng = np.random.default_rng(5)
     with LogReader(path) as r:
         t0 = r.time_range[0]
         ts = np.asarray(r.read_columns("/strain", ["chassis_microstrain"]).log_time_ns)
         th = np.asarray(r.read_columns("/haulage", ["speed_m_s"]).log_time_ns)
 
-    def pick(t: np.ndarray, a_s: float, b_s: float, n: int) -> np.ndarray:
-        inside = t[(t >= t0 + a_s * 1e9) & (t < t0 + b_s * 1e9)]
-        return np.sort(rng.choice(inside, n, replace=False))
+    def pick(t: np.ndarray, n: int, *spans: tuple[float, float]) -> np.ndarray:
+        out = []
+        for a_s, b_s in spans:
+            inside = t[(t >= t0 + a_s * 1e9) & (t < t0 + b_s * 1e9)]
+            out.append(rng.choice(inside, n, replace=False))
+        return np.sort(np.concatenate(out))
 
+    cuts = ((230.0, 350.0), (440.0, 570.0))
     return Spikes({
-        ("/strain", "chassis_microstrain"): (pick(ts, 20.0, 100.0, 6), 400.0),
-        ("/haulage", "force_right_n"): (pick(th, 20.0, 100.0, 4), 3.0e5),
-        ("/strain", "arm_left_microstrain"): (pick(ts, 180.0, 350.0, 8), -300.0),
-        ("/strain", "arm_right_microstrain"): (pick(ts, 180.0, 350.0, 8), 300.0),
+        ("/strain", "chassis_microstrain"): (pick(ts, 6, (20.0, 136.0)), 400.0),
+        ("/haulage", "force_right_n"): (pick(th, 4, (20.0, 136.0)), 3.0e5),
+        ("/strain", "arm_left_microstrain"): (pick(ts, 4, *cuts), -300.0),
+        ("/strain", "arm_right_microstrain"): (pick(ts, 4, *cuts), 300.0),
     })
 
 
@@ -150,22 +155,44 @@ def cal_params() -> ShearerParams:
     return load_params()
 
 
+@dataclass
+class Calibrated:
+    """One simulated calibration log and its fit (with truth reads forbidden)."""
+
+    path: Path
+    result: CalibrationResult
+    topics: list[str]
+
+
 @pytest.fixture(scope="session")
-def cal_logs(tmp_path_factory: pytest.TempPathFactory,
-             cal_params: ShearerParams) -> dict[int, Path]:
+def calibrated(tmp_path_factory: pytest.TempPathFactory,
+               cal_params: ShearerParams) -> Callable[[int], Calibrated]:
+    """``calibrated(seed)``: simulate the calibration scenario for ``seed`` and fit it
+    with ``fit_log`` while any read of /truth fails (the spiked seed with its bad
+    samples); each seed once per session."""
     d = tmp_path_factory.mktemp("calibration_logs")
-    return {s: simulate("calibration", None, s, cal_params, d / f"cal{s}.mcap").path
-            for s in SEEDS}
+    cache: dict[int, Calibrated] = {}
+
+    def get(seed: int) -> Calibrated:
+        if seed not in cache:
+            path = simulate("calibration", None, seed, cal_params, d / f"cal{seed}.mcap").path
+            spikes = make_spikes(path) if seed == SPIKED_SEED else Spikes({})
+            with spiked(spikes), truth_forbidden() as topics:
+                cache[seed] = Calibrated(path, fit_log(path, cal_params), topics)
+        return cache[seed]
+
+    return get
 
 
 @pytest.fixture(scope="session")
-def cal_results(cal_logs: dict[int, Path], cal_params: ShearerParams
-                ) -> dict[int, tuple[CalibrationResult, list[str]]]:
-    """``fit_log`` of every acceptance log with truth reads forbidden (the spiked seed
-    with its bad samples), and the topics each run read."""
-    out = {}
-    for seed, path in cal_logs.items():
-        spikes = make_spikes(path) if seed == SPIKED_SEED else Spikes({})
-        with spiked(spikes), truth_forbidden() as topics:
-            out[seed] = (fit_log(path, cal_params), topics)
-    return out
+def short_logs(tmp_path_factory: pytest.TempPathFactory,
+               cal_params: ShearerParams) -> dict[str, Path]:
+    """Logs that lack manoeuvres (short and quick to simulate)."""
+    d = tmp_path_factory.mktemp("short")
+    return {
+        "plain-coal": simulate("plain-coal", 30.0, 3, cal_params, d / "pc.mcap").path,
+        # flitting and the first held level only
+        "one-level": simulate("calibration", 35.0, 3, cal_params, d / "c35.mcap").path,
+        # all the flitting steps, no cut
+        "flitting": simulate("calibration", 110.0, 3, cal_params, d / "c110.mcap").path,
+    }
