@@ -26,14 +26,16 @@ Span = dict[str, dict[str, Any]]
 
 
 def write(path: Path, span: Span, *, chunk_size: int = 64 * 1024,
-          extra: bool = False, types: dict[str, str] | None = None) -> Path:
+          extra: bool = False, types: dict[str, str] | None = None,
+          compression: str = "zstd") -> Path:
     """Write a span as a shearer log (small chunks: every channel spans many chunks).
 
     ``extra`` adds channels the estimator does not know (they must be ignored);
     ``types`` overrides the message type of topics.
     """
     types = {**TYPES, **(types or {})}
-    with LogWriter(path, overwrite=True, chunk_size=chunk_size) as w:
+    with LogWriter(path, overwrite=True, chunk_size=chunk_size,
+                   compression=compression) as w:  # type: ignore[arg-type]
         if extra:
             ch = w.add_channel("/diagnostics/ventilation", "shearer_msgs/msg/Event")
             for i in range(20):

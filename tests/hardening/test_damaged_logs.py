@@ -83,14 +83,18 @@ def test_cut_in_the_magic_or_header(shearer: Invoke, healthy_log: Path, tmp_path
         error_line(r)
 
 
-def test_corrupt_chunk_is_a_dropout_of_its_channel(shearer: Invoke, healthy_log: Path,
-                                                   tmp_path: Path) -> None:
-    chunks = chunks_of(healthy_log, "/strain")           # 64 KiB: some 4 s of strain each
+@pytest.mark.parametrize(("compression", "problem"), [
+    ("zstd", "does not decompress"), ("none", "CRC")])
+def test_corrupt_chunk_is_a_dropout_of_its_channel(shearer: Invoke, span: Span,
+                                                   tmp_path: Path, compression: str,
+                                                   problem: str) -> None:
+    log = write(tmp_path / "log.mcap", span, compression=compression)
+    chunks = chunks_of(log, "/strain")                   # 64 KiB: some 2-4 s of strain each
     offset, length = chunks[len(chunks) // 2]
-    bad = corrupt(healthy_log, tmp_path / "crc.mcap", offset + length - 20)
+    bad = corrupt(log, tmp_path / "crc.mcap", offset + length - 20)
     r = estimate(shearer, bad, tmp_path / "est", code=4)
     out = r.output
-    assert "1 chunk(s)" in out and f"chunk at byte {offset}" in out
+    assert "1 chunk(s)" in out and f"chunk at byte {offset}" in out and problem in out
     assert any("/strain: no data for" in w and "dropout" in w for w in warnings(r))
     meta = pq.read_schema(tmp_path / "est.parquet").metadata
     assert b"/strain" in meta[b"dropouts"] and meta[b"damaged"]
