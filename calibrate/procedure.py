@@ -368,9 +368,9 @@ def fit_log(log: Path, params: ShearerParams,
         "params_source": params.source,
         "params_format_version": params.format_version,
         "params_digest": params.digest,
-        "procedure": "flitting load-share steps (K_eps_c); steady cutting, arm strains "
-                     f"on estimated axial forces (K_eps_l, K_eps_r; {options.design}, "
-                     f"dt {options.dt:g} s)",
+        "procedure": "flitting load-share steps (K_eps_c); a steady cut each way, arm "
+                     "strains on estimated axial forces (K_eps_l, K_eps_r; "
+                     f"{options.design}, dt {options.dt:g} s)",
         "load_share_levels_kn": ", ".join(f"{x * 1e-3:.1f}" for x in
                                           seg.distinct_levels(levels)),
         "cutting_s": round(sum(s.duration_s for s in cutting if s.used), 2),

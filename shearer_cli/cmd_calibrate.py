@@ -39,10 +39,14 @@ def calibrate(
         machine = load_params(params)
         with progress("calibrate", 1.0, quiet=quiet) as bar:
             result = calibrate_log(log, output, machine, overwrite=force, progress=bar)
-    fits = (result.chassis, result.left, result.right)
-    for name, fit in zip(("K_eps_c", "K_eps_l", "K_eps_r"), fits, strict=True):
-        if fit.n_rejected:
-            warn(f"{log}: {name}: {fit.n_rejected} outlying samples rejected")
+    # Every rejection is in the file and the JSON; warn when there are more than the
+    # tails of the estimation error give (a few per ten thousand arm samples).
+    c, arms = result.chassis, (("K_eps_l", result.left), ("K_eps_r", result.right))
+    if c.n_rejected:
+        warn(f"{log}: K_eps_c: {c.n_rejected} outlying flitting windows rejected")
+    for name, fit in arms:
+        if fit.n_rejected > 1e-3 * fit.n_used:
+            warn(f"{log}: {name}: {fit.n_rejected} outlying strain samples rejected")
     rejected = [s for s in result.segments if not s.used and s.kind != "flitting"]
     if rejected and not quiet:
         typer.echo(f"{len(rejected)} segment(s) not used (see --json)", err=True)
