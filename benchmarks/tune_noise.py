@@ -48,7 +48,7 @@ def main() -> None:
             opts = EstimateOptions(design=design, smoother=True, strain_gains=gains, noise=noise)
             try:
                 run = run_engine(reader, params, opts)
-            except Exception as err:  # noqa: BLE001 - a diverging setting is a result too
+            except Exception as err:  # a diverging setting is a result too
                 print(f"{sc:8.0e} {sn:8.0e} {hm:8.0e}  failed: {err}")
                 continue
             t_ns = run.grid.time_ns(np.arange(run.grid.n_steps))

@@ -31,8 +31,8 @@ _HELP = (
     "up, haulage accelerates to 6 m/min, steady cutting in plain coal, right drum leading.\n\n"
     "shift (8 h): bi-directional passes on a 300 m face with turnarounds, sump-in, load "
     "control, stops, rock bands, lost picks and wear.\n\n"
-    "calibration (255 s): flitting with the drums off while the haulage load-share bias is "
-    "stepped, then steady cutting: the manoeuvres the strain-gauge calibration needs.\n\n"
+    "calibration (576 s): flitting with the drums off while the haulage load-share bias is "
+    "stepped, then a cut each way: the manoeuvres the strain-gauge calibration needs.\n\n"
     "demo (180 s): start-up, a lost pick, a roof contact and a floor contact."
 )
 

@@ -24,8 +24,8 @@ r"""Named scenarios: deterministic for a seed, built from the machine parameters
     0.3 m/s with the drums off and stopped (no cutting loads) while the haulage drives'
     load-share bias steps through 0, +40, 0, -40, +80, -80, 0, +160, -160, 0 kN (one
     drive +dF, the other -dF, 12 s each, same total force): the chassis strain then
-    changes by exactly the change in ``F_hr - F_hl`` (Eq. 24), which fixes ``K_eps_c``. (2) The machine
-    stops, the drums spin up, the arms re-range for cutting towards -x (left drum
+    changes by exactly the change in ``F_hr - F_hl`` (Eq. 24), which fixes ``K_eps_c``.
+    (2) The machine stops, the drums spin up, the arms re-range for cutting towards -x (left drum
     leading), and it sumps at half speed into the coal ahead and cuts at 6 m/min for
     150 s; (3) it stops, re-ranges for +x (right drum leading), sumps and cuts again for
     150 s. Each arm thus trails (at the floor, where its axial load is large) in one of

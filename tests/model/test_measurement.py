@@ -42,7 +42,7 @@ def test_measurement_jacobians_match_central_differences(pv: np.ndarray) -> None
     for _ in range(10):
         theta_p, x_p, y_f, u, s_f = random_point(rng)
         # accelerometers: h_a = C xdot + q(x_p); dq against differences of q
-        _, q0, dq = meas.accel_map(x_p, theta_p, pv)
+        _, _, dq = meas.accel_map(x_p, theta_p, pv)
         num = np.zeros_like(dq)
         for k in range(7):
             step = 1e-6 * max(1.0, abs(x_p[k]))
