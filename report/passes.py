@@ -35,6 +35,11 @@ CUTTING_TORQUE_FRACTION = 0.15
 STEADY_TORQUE_FRACTION = 0.8
 #: ... over this many cutting revolutions either side.
 STEADY_HALF_WINDOW = 15
+#: Revolutions left out when a drum starts cutting after a pause (entry into the coal:
+#: the chips of steady cutting build up over about a drum radius of travel) [-] ...
+ENTRY_REVS = 10
+#: ... a pause being at least this long without cutting [s].
+ENTRY_PAUSE_S = 10.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,9 +145,23 @@ def roles_of(revs: Revolutions, passes: list[Pass], params: ShearerParams) -> Re
     cutting = revs.valid & moving & loaded & (direction != 0)
     leading = (direction > 0) == (revs.drum == "right")
     fast = np.abs(revs.haul_m_s) >= SUMP_FRACTION * v_cut
-    steady = cutting & full_web & fast & _near_local_level(np.abs(revs.mean["T_c"]), cutting)
+    steady = (cutting & full_web & fast & _near_local_level(np.abs(revs.mean["T_c"]), cutting)
+              & ~_entries(revs.t_mid_ns, cutting))
     return RevolutionRoles(pass_index, direction, leading & (direction != 0), cutting,
                            cutting & full_web, steady)
+
+
+def _entries(t_ns: NDArray[np.int64], cutting: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The first :data:`ENTRY_REVS` cutting revolutions after each pause in cutting."""
+    idx = np.flatnonzero(cutting)
+    out = np.zeros(cutting.shape[0], dtype=bool)
+    if idx.size == 0:
+        return out
+    gaps = np.diff(t_ns[idx]) * 1e-9 > ENTRY_PAUSE_S
+    starts = np.concatenate(([0], np.flatnonzero(gaps) + 1))
+    for s0 in starts:
+        out[idx[s0:s0 + ENTRY_REVS]] = True
+    return out
 
 
 def _near_local_level(load: NDArray[np.float64], cutting: NDArray[np.bool_]) -> NDArray[np.bool_]:

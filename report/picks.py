@@ -65,13 +65,15 @@ class PickSettings:
     #: 1/64 = 0.0156.
     min_step: float = 0.006
     #: Post-change windows tried [revolutions].
-    windows: tuple[int, ...] = (2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96)
+    windows: tuple[int, ...] = (2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
     #: Longest baseline before a change [revolutions].
-    baseline_revs: int = 150
+    baseline_revs: int = 300
     #: Fewest baseline revolutions before the detector arms [revolutions].
     min_baseline_revs: int = 12
     #: Revolutions after the change point used to estimate the step [revolutions].
     refine_revs: int = 60
+    #: A step must last this long to count [revolutions].
+    min_persist_revs: int = 24
     #: Systematic relative error of the step amplitude (templates) [-].
     amplitude_sd: float = 0.2
     #: A step must keep this share of the threshold once re-estimated with the
@@ -118,7 +120,8 @@ def imbalance(revs: Revolutions, roles: RevolutionRoles,
     r"""The drum's imbalance :math:`z_n` per revolution (NaN where it does not cut).
 
     .. math::
-        z_n = \frac{c_1^{T}/\bar T_c - \beta\, c_1^{v}/\bar v}{S_1^{T}},
+        z_n = \frac{c_1^{T}/\bar T_c - \beta\,\epsilon - \beta_2\,\bar\epsilon}{S_1^{T}},
+        \qquad \epsilon = c_1^{v}/\bar v,
 
     the torque's order-1 coefficient over the mean torque, less what the drum axis's
     own once-per-revolution wobble along the face puts there (``c^v``, the coefficients
@@ -142,9 +145,9 @@ def imbalance(revs: Revolutions, roles: RevolutionRoles,
                 continue
             S = templates(params, drum=revs.drum, direction=float(direction),
                           leading=lead, n_orders=1).T_c[1]
-            b = feed_coupling(params, drum=revs.drum, direction=float(direction),
-                              leading=lead)
-            z[m] = (c1[m] / T[m] - b * wobble[m]) / S
+            b, b2 = feed_coupling(params, drum=revs.drum, direction=float(direction),
+                                  leading=lead)
+            z[m] = (c1[m] / T[m] - b * wobble[m] - b2 * np.conj(wobble[m])) / S
     return z
 
 
@@ -160,7 +163,7 @@ def _noise_var(z: ComplexArray) -> float:
 #: Quantile of the two-sample statistic used for the variance (robust to steps).
 _KAPPA_QUANTILE = 0.3
 #: Largest variance inflation allowed (a guard for short logs).
-_KAPPA_MAX = 4.0
+_KAPPA_MAX = 100.0
 
 
 def _inflation(C: ComplexArray, var: float, scales: NDArray[np.int64]) -> NDArray[np.float64]:
@@ -199,14 +202,14 @@ class _Kappa:
 
 
 def _first_alarm(C: ComplexArray, s: int, n_tot: int, var: float, st: PickSettings,
-                 kappa: _Kappa, n0: int = 0) -> tuple[int, float] | None:
-    """First revolution ``n >= max(s, n0)`` where some window alarms; ``(n, Lambda)``.
+                 kappa: _Kappa, n0: int = 0) -> tuple[int, int] | None:
+    """First revolution ``n >= max(s, n0)`` where some window alarms; ``(n, window)``.
 
     ``s`` starts the current level (the baseline never reaches before it), ``n_tot``
     ends the segment.
     """
     best_n = n_tot
-    best_lam = 0.0
+    best_m = 0
     n = np.arange(max(s, n0), n_tot)
     for m in st.windows:
         hi = n + 1 - m
@@ -223,8 +226,8 @@ def _first_alarm(C: ComplexArray, s: int, n_tot: int, var: float, st: PickSettin
         hit = np.flatnonzero((lam > st.glr_threshold) & (np.abs(d) > st.min_step))
         if hit.size and nn[hit[0]] < best_n:
             best_n = int(nn[hit[0]])
-            best_lam = float(lam[hit[0]])
-    return None if best_n >= n_tot else (best_n, best_lam)
+            best_m = m
+    return None if best_n >= n_tot else (best_n, best_m)
 
 
 def _change_point(z: ComplexArray, s: int, n_alarm: int, st: PickSettings) -> int:
@@ -257,21 +260,29 @@ def _segment_steps(C: ComplexArray, x: ComplexArray, a: int, b: int, var: float,
         alarm = _first_alarm(C, s, b, var, st, kappa, n0)
         if alarm is None:
             return out
-        n_alarm, _ = alarm
+        n_alarm, m_alarm = alarm
         k = _change_point(x, s, n_alarm, st)
         nxt = _first_alarm(C, k + 1, b, var, st, kappa)
         end = b if nxt is None else _change_point(x, k + 1, nxt[0], st)
         pre = x[max(s, k - st.baseline_revs):k]
         # Skip revolution k: the pick was lost during it, so it holds part of each level.
-        post = x[k + 1:max(k + 2, min(end, k + 1 + st.refine_revs))]
-        if pre.size == 0 or post.size == 0:
+        # A small step, found with a long window, is estimated over a long one too; a
+        # step must stay for at least min_persist_revs whatever follows it.
+        n_post = max(st.refine_revs, 2 * m_alarm)
+        stop = min(b, max(min(end, k + 1 + n_post), k + 1 + st.min_persist_revs))
+        post = x[k + 1:stop]
+        if pre.size == 0 or post.size < 2:
             return out
         step = complex(post.mean() - pre.mean())
         v = var * (float(kappa(post.size)) / post.size + float(kappa(pre.size)) / pre.size)
-        # Confirmed with the revolutions after the alarm (the report is offline): a
-        # transient that does not stay is no lost pick.
-        if abs(step) ** 2 / v < st.confirm_fraction * st.glr_threshold or \
-                abs(step) < st.min_step:
+        # Confirmed with the revolutions after the alarm (the report is offline): the
+        # step is significant over the whole window and its later half still shows it
+        # (a transient that does not stay is no lost pick).
+        late = post[post.size // 2:]
+        kept = float(np.real(np.conj(step) * (late.mean() - pre.mean()))) / max(abs(step) ** 2,
+                                                                               1e-30)
+        if (abs(step) ** 2 / v < st.confirm_fraction * st.glr_threshold
+                or abs(step) < st.min_step or kept < 0.5):
             n0 = n_alarm + 1
             continue
         out.append(_Step(k, n_alarm, step, v))
@@ -333,13 +344,18 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
         head_end = min(steps[0].onset if steps else b, a + st.refine_revs)
         head = x[a:head_end]
         if head.size >= st.min_baseline_revs:
+            # The segment's first level: the later half of its head (what follows the
+            # start of a pass is least settled), confirmed by the earlier half.
+            late = head[head.size // 2:]
             sys_var = (st.role_change_sd * abs(level)) ** 2 + st.healthy_sd ** 2 * first
-            d = complex(head.mean() - level)
-            m = np.arange(1, head.size + 1)
-            v_m = var * kappa(m) / m + level_var + sys_var
-            lam_m = np.abs(np.cumsum(head) / m - level) ** 2 / v_m
-            v = float(v_m[-1])
-            if abs(d) ** 2 / v > st.glr_threshold and abs(d) > st.min_step:
+            d = complex(late.mean() - level)
+            v = var * float(kappa(late.size)) / late.size + level_var + sys_var
+            early = complex(head[:head.size // 2].mean() - level)
+            kept = float(np.real(np.conj(d) * early)) / max(abs(d) ** 2, 1e-30)
+            if abs(d) ** 2 / v > st.glr_threshold and abs(d) > st.min_step and kept > 0.5:
+                m = np.arange(1, head.size + 1)
+                v_m = var * kappa(m) / m + level_var + sys_var
+                lam_m = np.abs(np.cumsum(head) / m - level) ** 2 / v_m
                 hit = np.flatnonzero((lam_m > st.glr_threshold) & (m >= 2))
                 det = a + (int(hit[0]) if hit.size else head.size - 1)
                 events += _events(drum, int(idx[a]), int(idx[det]), d, v, picks, lost,

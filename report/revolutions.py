@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -144,42 +145,59 @@ def cut_revolutions(
                            dict.fromkeys(forces, z), dict.fromkeys(forces, z),
                            {k: np.zeros((0, n_orders + 1), complex) for k in ("F_x", "F_y", "T_c")})
     theta = np.unwrap(theta_wrapped)
-    # Angle each sample stands for (midpoint rule): half the step before and after it.
+    # Angle each sample stands for (midpoint rule): half the step before and after it,
+    # cut exactly at the whole turns, so that every revolution integrates over 2 pi.
     dth = np.abs(np.diff(theta))
-    w = np.empty(n)
-    w[0] = 0.5 * dth[0]
-    w[-1] = 0.5 * dth[-1]
-    w[1:-1] = 0.5 * (dth[:-1] + dth[1:])
     turned = np.concatenate(([0.0], np.cumsum(dth)))
-    rev = np.floor(turned / (2.0 * math.pi)).astype(np.int64)
+    lo = turned - 0.5 * np.concatenate(([0.0], dth))
+    hi = turned + 0.5 * np.concatenate((dth, [0.0]))
+    two_pi = 2.0 * math.pi
+    rev = np.floor(turned / two_pi).astype(np.int64)
+    w_own = np.minimum(hi, (rev + 1) * two_pi) - np.maximum(lo, rev * two_pi)
+    w_next = np.maximum(hi - (rev + 1) * two_pi, 0.0)
+    w_prev = np.maximum(rev * two_pi - lo, 0.0)
+    spill_next = np.flatnonzero(w_next > 0)
+    spill_prev = np.flatnonzero(w_prev > 0)
     # Rows where a new revolution starts; segments [s_i, s_(i+1)) are the complete turns,
     # the last, incomplete one is dropped.
     bounds = np.flatnonzero(np.diff(rev, prepend=-1) != 0)
     m = max(bounds.shape[0] - 1, 0)
     starts = bounds[:m]
     ends = bounds[1:] - 1
+    rev0 = int(rev[0])
 
-    def per_rev(x: FloatArray) -> FloatArray:
-        return np.add.reduceat(x, bounds)[:m] if m else np.zeros(0, dtype=x.dtype)
+    def per_rev(x: NDArray[Any]) -> NDArray[Any]:
+        """Angle-weighted sum of ``x`` over each complete turn."""
+        if not m:
+            return np.zeros(0, dtype=x.dtype)
+        out = np.add.reduceat(x * w_own, bounds)[:m]
+        k = rev[spill_next] + 1 - rev0
+        ok = k < m
+        np.add.at(out, k[ok], (x[spill_next] * w_next[spill_next])[ok])
+        k = rev[spill_prev] - 1 - rev0
+        ok = (k >= 0) & (k < m)
+        np.add.at(out, k[ok], (x[spill_prev] * w_prev[spill_prev])[ok])
+        return out
 
-    wsum = per_rev(w)
+    wsum = per_rev(np.ones(n))
     dt_s = (t_ns[ends] - t_ns[starts]).astype(float) * 1e-9
     span = (turned[ends] - turned[starts]) if m else np.zeros(0)
     with np.errstate(divide="ignore", invalid="ignore"):
         speed = np.where(dt_s > 0, span / dt_s, 0.0)
         haul = np.where(dt_s > 0, (face_m[ends] - face_m[starts]) / dt_s, 0.0)
-    gap_any = per_rev(gap.astype(np.float64)) > 0
+    gap_any = (np.add.reduceat(gap.astype(np.float64), bounds)[:m] > 0 if m
+               else np.zeros(0, dtype=bool))
     valid = ((speed > 0.6 * nominal_speed_rad_s) & (speed < 1.4 * nominal_speed_rad_s)
              & ~gap_any)
     safe = np.where(wsum > 0, wsum, 1.0)
-    face_mean = per_rev(face_m * w) / safe
+    face_mean = per_rev(face_m) / safe
     mean: dict[str, FloatArray] = {}
     rms: dict[str, FloatArray] = {}
     peak: dict[str, FloatArray] = {}
     coef: dict[str, ComplexArray] = {}
     for name, y in forces.items():
-        mean[name] = per_rev(y * w) / safe
-        rms[name] = np.sqrt(per_rev(y * y * w) / safe)
+        mean[name] = per_rev(y) / safe
+        rms[name] = np.sqrt(per_rev(y * y) / safe)
         peak[name] = (np.maximum.reduceat(np.abs(y), bounds)[:m] if m else np.zeros(0))
         if name == "F_n":
             continue
@@ -189,7 +207,7 @@ def cut_revolutions(
         e = np.ones(n, dtype=complex)
         for k in range(1, n_orders + 1):
             e = e * base
-            c[:, k] = 2.0 * per_rev(y * w * e) / safe
+            c[:, k] = 2.0 * per_rev(y * e) / safe
         coef[name] = c
     return Revolutions(
         drum=drum, first=starts.astype(np.int64), last=ends.astype(np.int64),

@@ -117,23 +117,26 @@ def _lobe(params: ShearerParams, direction: float, leading: bool,
 
 
 def feed_coupling(params: ShearerParams, *, drum: str, direction: float,
-                  leading: bool) -> complex:
-    r"""Order-1 torque per order-1 wobble of the drum's feed speed, :math:`\beta`.
+                  leading: bool) -> tuple[complex, complex]:
+    r"""Order-1 torque per order-1 wobble of the drum's feed speed: :math:`(\beta, \beta_2)`.
 
     A pick's feed is the drum's advance over the half turn before it enters the front
     half (``sim/_kernels.py`` :func:`cut_drum`). With the drum axis moving along the face
     at :math:`v = \bar v\,[1 + \mathrm{Re}(\epsilon e^{i\chi})]` (:math:`\chi` the
-    angle the drum has turned), a pick entering at :math:`\chi_e` takes
-    :math:`f = \bar f\,[1 + (2/\pi)\,\mathrm{Re}(-i\epsilon e^{i\chi_e})]`; summed over
-    the lacing (the order-2 lacing sum neglected) the drum's torque gains
+    angle the drum has turned), pick ``i``, entering at :math:`\chi_e = \chi_{in} -
+    \varphi_i`, takes :math:`f_i = \bar f\,[1 + (2/\pi)\,\mathrm{Re}(-i\epsilon
+    e^{i\chi_e})]`. Its chip law's order-1 coefficient is :math:`G_1 e^{i\varphi_i}`;
+    summed over the lacing,
 
     .. math::
-        \frac{c_1^{T}}{\bar T_c} = \beta\,\epsilon, \qquad
-        \beta = -\frac{i}{\pi}\,\frac{G_1}{G_0}\,e^{i\chi_{in}},
+        \frac{c_1^{T}}{\bar T_c} = \beta\,\epsilon + \beta_2\,\bar\epsilon, \qquad
+        \beta = -\frac{i}{\pi}\frac{G_1}{G_0}e^{i\chi_{in}}, \qquad
+        \beta_2 = \frac{i}{\pi}\frac{G_1}{G_0}e^{-i\chi_{in}}\,\Lambda_2,
 
-    with :math:`G_k` the chip law's coefficients in :math:`\chi` and :math:`\chi_{in}`
-    where the picks enter the front half. For the leading drum :math:`\beta = -1/2`.
-    Returned in the drum-angle frame of the estimate (complex conjugate for the
+    with :math:`G_k` the chip law's coefficients in :math:`\chi`, :math:`\chi_{in}` where
+    the picks enter the front half and :math:`\Lambda_2 = \sum_i s_i e^{2i\varphi_i} /
+    \sum_i s_i` the lacing's order-2 sum. For the leading drum :math:`\beta = -1/2`.
+    Returned in the drum-angle frame of the estimate (complex conjugates for the
     clockwise right drum).
     """
     sigma = 1.0 if drum == "left" else -1.0
@@ -142,9 +145,14 @@ def feed_coupling(params: ShearerParams, *, drum: str, direction: float,
     chi = sigma * psi
     G0 = float(g.mean())
     G1 = complex(2.0 * np.mean(g * np.exp(-1j * chi)))
-    chi_centre = float(np.angle(np.mean(front * np.exp(1j * chi))))
-    beta = -(1j / math.pi) * (G1 / G0) * np.exp(1j * (chi_centre - math.pi / 2.0))
-    return complex(beta if sigma > 0 else np.conj(beta))
+    chi_in = float(np.angle(np.mean(front * np.exp(1j * chi)))) - math.pi / 2.0
+    lac = lacing_picks(params)
+    lam2 = complex(np.sum(lac.share * np.exp(2j * sigma * lac.angle_rad)) / np.sum(lac.share))
+    beta = -(1j / math.pi) * (G1 / G0) * np.exp(1j * chi_in)
+    beta2 = (1j / math.pi) * (G1 / G0) * np.exp(-1j * chi_in) * lam2
+    if sigma < 0:
+        return complex(np.conj(beta)), complex(np.conj(beta2))
+    return complex(beta), complex(beta2)
 
 
 @dataclass(frozen=True, slots=True)

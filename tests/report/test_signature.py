@@ -1,0 +1,124 @@
+"""Lost-pick templates and feed coupling against a brute-force sum over the picks.
+
+The oracle sums every pick's chip at each drum angle (the chip law of
+``sim/_kernels.py`` :func:`cut_drum`: feed times the cosine from the travel direction, in
+the uncut front half, below the bench for the trailing drum), independently of the
+Fourier algebra of :mod:`report.signature`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from model.params import ShearerParams
+from report.signature import feed_coupling, lacing_picks, templates
+from sim.lacing import build_lacing
+from tests.conftest import assert_close
+
+N = 7200
+
+
+def _drum_torque(params: ShearerParams, *, drum: str, direction: float, leading: bool,
+                 lost: tuple[int, ...] = (),
+                 wobble: complex = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Torque of a drum over one turn (``theta``, ``T``), picks summed one by one.
+
+    ``wobble``: the drum axis speed is ``1 + Re(wobble e^{i chi})`` (``chi`` the angle
+    turned); each pick's feed is its advance over the half turn before it enters.
+    """
+    lac = build_lacing(params.drum)
+    sigma = 1.0 if drum == "left" else -1.0
+    R = params.drum.radius
+    s_b = (params.seam.height - params.drum.diameter - R) / R
+    chi = (np.arange(N) + 0.5) * 2 * math.pi / N      # angle turned
+    theta = sigma * chi                                 # the drum's own angle
+    T = np.zeros(N)
+    for i in range(lac.n_picks):
+        if i in lost:
+            continue
+        j = lac.line_of_pick[i]
+        partner_lost = any(lac.line_of_pick[q] == j for q in lost if q != i)
+        psi = theta + lac.phase_rad[i]
+        c = direction * np.cos(psi)
+        chip = np.maximum(c, 0.0)
+        if not leading:
+            chip = chip * (np.sin(psi) < s_b)
+        # the pick entered the front half where c last turned positive: the turned angle
+        # of that entry, chi_e, for each sample
+        cross = np.flatnonzero((c > 0) & (np.roll(c, 1) <= 0))
+        last = np.full(N, -1)
+        last[cross] = cross
+        last = np.maximum.accumulate(last)
+        entry_chi = np.where(last >= 0, chi[np.maximum(last, 0)],
+                             chi[cross[-1]] - 2 * math.pi)
+        half = math.pi * (2.0 if partner_lost else 1.0)
+        # feed = integral of the speed over the turned angle before entry
+        feed = half + np.real(
+            wobble * (np.exp(1j * entry_chi) - np.exp(1j * (entry_chi - half))) / 1j)
+        T += sigma * R * lac.line_width_m[j] * feed * chip
+    return theta, T
+
+
+def _c(theta: np.ndarray, y: np.ndarray, k: int) -> complex:
+    return complex(2.0 * np.mean(y * np.exp(-1j * k * theta)))
+
+
+@pytest.mark.parametrize(("drum", "direction", "leading"), [
+    ("right", 1.0, True), ("left", -1.0, True), ("left", 1.0, False), ("right", -1.0, False)])
+def test_lost_pick_imbalance_is_its_share_at_its_angle(params: ShearerParams, drum: str,
+                                                       direction: float, leading: bool) -> None:
+    picks = lacing_picks(params)
+    S1 = templates(params, drum=drum, direction=direction, leading=leading).T_c[1]
+    for lost in (12, 23, 37):  # two vane picks and an end-ring pick
+        theta, T = _drum_torque(params, drum=drum, direction=direction, leading=leading,
+                                lost=(lost,))
+        z = _c(theta, T, 1) / float(np.mean(T)) / S1
+        expected = picks.share[lost] * np.exp(1j * picks.angle_rad[lost])
+        # exact but for the discretisation and the mean torque (which the lost pick's
+        # partner keeps: the same volume is cut)
+        assert_close(z, expected, rtol=0, atol=2e-3 * abs(expected) + 2e-4,
+                     err_msg=f"pick {lost}")
+
+
+def test_healthy_drum_has_no_odd_orders(params: ShearerParams) -> None:
+    theta, T = _drum_torque(params, drum="right", direction=1.0, leading=True)
+    for k in (1, 3, 5):
+        assert abs(_c(theta, T, k)) < 1e-9 * abs(np.mean(T))
+    assert abs(_c(theta, T, 2)) > 1e-3 * abs(np.mean(T))
+
+
+def test_leading_template_is_the_closed_form(params: ShearerParams) -> None:
+    # leading drum, chip law max(d cos psi, 0): S_1 = -d pi / 2 (domain-facts 4.1)
+    for d in (1.0, -1.0):
+        S = templates(params, drum="right", direction=d, leading=True).T_c[1]
+        assert_close(S, -d * math.pi / 2, rtol=1e-6)
+    assert_close(feed_coupling(params, drum="left", direction=1.0, leading=True)[0], -0.5,
+                 rtol=1e-6)
+
+
+@pytest.mark.parametrize(("drum", "direction", "leading"), [
+    ("right", 1.0, True), ("left", 1.0, True), ("left", 1.0, False), ("right", -1.0, False)])
+def test_feed_wobble_coupling(params: ShearerParams, drum: str, direction: float,
+                              leading: bool) -> None:
+    eps = 0.02 * np.exp(0.8j)
+    theta, T = _drum_torque(params, drum=drum, direction=direction, leading=leading,
+                            wobble=eps)
+    sigma = 1.0 if drum == "left" else -1.0
+    # the wobble in the drum's own angle frame (conjugate for the clockwise drum)
+    eps_theta = eps if sigma > 0 else np.conj(eps)
+    beta, beta2 = feed_coupling(params, drum=drum, direction=direction, leading=leading)
+    got = _c(theta, T, 1) / float(np.mean(T))
+    want = beta * eps_theta + beta2 * np.conj(eps_theta)
+    assert_close(got, want, rtol=0, atol=0.01 * abs(want))
+
+
+def test_lacing_matches_the_simulator(params: ShearerParams) -> None:
+    picks = lacing_picks(params)
+    lac = build_lacing(params.drum)
+    assert picks.n == 2 * (params.drum.vane_lines + params.drum.ring_lines)
+    assert_close(picks.angle_rad, lac.phase_rad, rtol=0, atol=0)
+    # two picks a line, the lines share the web
+    assert_close(picks.share.sum(), 2.0, rtol=1e-12)
