@@ -11,7 +11,7 @@ has expectation 1 and, with some 4 700 rows in 5 s, a standard deviation of abou
 not a shaping filter; at rest the skids' static friction is unknown), so the healthy
 level is measured, not assumed. On healthy simulated logs ``r_w`` lies between 0.5 and
 1.3 while the machine cuts, reaches about 7 for 5 to 10 s while the drums spin up, and
-stays between 3 and 55 for 40 to 150 s after every haulage stop with the drums running
+stays between 3 and 55 for 40 to 165 s after every haulage stop with the drums running
 (turnarounds, stops). A wrong calibration (strain gains 3 times off) holds it near 7.5
 for as long as it lasts. So the test is one of duration:
 
@@ -21,10 +21,10 @@ filter has *diverged* over any :data:`SUSTAIN_S` (300 s) of windows of which at 
 break a stretch. Logs shorter than :data:`SUSTAIN_S` are not tested (the engine still
 raises :class:`~estimator.errors.DivergedError` when the state stops being finite).
 
-False alarms (``benchmarks/nis_false_alarms.py`` on healthy simulated logs of the
-demo, plain-coal, calibration and shift scenarios; ``docs/hardening.md`` has the
-table): none; the largest share of high windows in any 300 s of them is 50 %, after a
-haulage stop.
+False alarms (``benchmarks/nis_false_alarms.py`` on 8.8 h of healthy simulated logs of
+the demo, plain-coal, calibration and shift scenarios, among them an 8-h shift;
+``docs/hardening.md`` has the table): none; the largest share of high windows in any
+300 s of them is 55 %, after a haulage stop.
 
 References
 ----------
