@@ -139,7 +139,7 @@ def _smooth(x: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     """Centred moving mean over ``n`` values (fewer at the ends, NaN ignored)."""
     if x.size < 2 or n <= 1:
         return x
-    k = np.ones(n)
+    k = np.ones(min(n, x.size))  # np.convolve "same" returns max(len) values
     good = np.isfinite(x)
     num = np.convolve(np.where(good, x, 0.0), k, mode="same")
     den = np.convolve(good.astype(float), k, mode="same")
