@@ -35,6 +35,10 @@ CUTTING_TORQUE_FRACTION = 0.15
 STEADY_TORQUE_FRACTION = 0.8
 #: ... over this many cutting revolutions either side.
 STEADY_HALF_WINDOW = 15
+#: Steady speed: the haulage speed changes by less than this share of the cutting speed
+#: from the revolution before to the one after (a speed ramp changes every pick's chip
+#: within the turn, and that trend leaks into the drum orders) [-].
+STEADY_SPEED_CHANGE = 0.04
 #: Revolutions left out when a drum starts cutting after a pause (entry into the coal:
 #: the chips of steady cutting build up over about a drum radius of travel) [-] ...
 ENTRY_REVS = 10
@@ -73,6 +77,7 @@ class RevolutionRoles:
     cutting: NDArray[np.bool_]      # valid turn, moving, loaded
     full_web: NDArray[np.bool_]     # cutting and past the sump-in
     steady: NDArray[np.bool_]       # full web, at working speed, load near its local level
+    even_speed: NDArray[np.bool_]   # cutting at a speed that does not ramp
 
 
 def drum_spacing_m(params: ShearerParams) -> float:
@@ -145,10 +150,15 @@ def roles_of(revs: Revolutions, passes: list[Pass], params: ShearerParams) -> Re
     cutting = revs.valid & moving & loaded & (direction != 0)
     leading = (direction > 0) == (revs.drum == "right")
     fast = np.abs(revs.haul_m_s) >= SUMP_FRACTION * v_cut
-    steady = (cutting & full_web & fast & _near_local_level(np.abs(revs.mean["T_c"]), cutting)
+    v = revs.haul_m_s
+    dv = np.full(n, np.inf)
+    if n >= 3:
+        dv[1:-1] = np.abs(v[2:] - v[:-2])
+    even = cutting & (dv <= STEADY_SPEED_CHANGE * v_cut)
+    steady = (even & full_web & fast & _near_local_level(np.abs(revs.mean["T_c"]), cutting)
               & ~_entries(revs.t_mid_ns, cutting))
     return RevolutionRoles(pass_index, direction, leading & (direction != 0), cutting,
-                           cutting & full_web, steady)
+                           cutting & full_web, steady, even)
 
 
 def _entries(t_ns: NDArray[np.int64], cutting: NDArray[np.bool_]) -> NDArray[np.bool_]:

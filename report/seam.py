@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -78,6 +78,12 @@ class SeamSettings:
     #: A stop without cutting for longer than this ends an episode [s].
     max_gap_s: float = 8.0
     min_revs: int = 2
+    #: Revolutions with a raised score that wait before they enter the baseline anyway
+    #: (a slow drift of the cutting conditions is no rock) [-].
+    max_pending_revs: int = 40
+    #: An episode this long is a lasting change, not a rock band (band of 12 m at half
+    #: speed: about 180 revolutions) [-].
+    max_episode_revs: int = 400
 
 
 @dataclass(frozen=True, slots=True)
@@ -152,115 +158,129 @@ def detect_out_of_seam(
 ) -> tuple[list[SeamEpisode], dict[str, NDArray[np.float64]]]:
     """Detect out-of-seam episodes of both drums.
 
-    Returns the episodes in time order and, per drum, the score of every revolution
-    (NaN where the drum does not cut), for the figures.
+    One pass over the cutting revolutions in time order. Each drum in each role keeps
+    its own baseline (the two drums' lacings are mirror images, not identical). A
+    revolution enters its baseline :attr:`SeamSettings.guard_revs` revolutions later,
+    unless an episode started meanwhile; revolutions with a raised score wait (up to
+    :attr:`SeamSettings.max_pending_revs`) to see whether an episode follows. An episode
+    longer than :attr:`SeamSettings.max_episode_revs` ends there and the baseline starts
+    afresh: a lasting change of the cutting geometry is no rock band.
+
+    Returns the episodes in time order and, per drum, the smoothed score of every
+    revolution (NaN where the drum does not cut), for the figures.
     """
     st = settings or SeamSettings()
-    # All cutting revolutions of both drums in time order.
     rows: list[tuple[int, str, int]] = []
     for drum, r in revs.items():
         rows += [(int(r.t_mid_ns[i]), drum, int(i))
-                 for i in np.flatnonzero(roles[drum].cutting & np.isfinite(features[drum].x))]
+                 for i in np.flatnonzero(roles[drum].even_speed
+                                         & np.isfinite(features[drum].x))]
     rows.sort()
-    base = {True: _Role(deque(maxlen=st.baseline_revs), deque()),
-            False: _Role(deque(maxlen=st.baseline_revs), deque())}
-    scores = {d: np.full(r.n, np.nan) for d, r in revs.items()}
-    dxs = {d: np.full(r.n, np.nan) for d, r in revs.items()}
-    dys = {d: np.full(r.n, np.nan) for d, r in revs.items()}
-    rhos = {d: np.full(r.n, np.nan) for d, r in revs.items()}
-    dls = {d: np.full(r.n, np.nan) for d, r in revs.items()}
-    flagged = {d: np.zeros(r.n, dtype=bool) for d, r in revs.items()}
-    recent: dict[str, deque[float]] = {d: deque() for d in revs}
-    recent_sum = dict.fromkeys(revs, 0.0)
-    smooth = {d: np.full(r.n, np.nan) for d, r in revs.items()}
+    keys = [(d, lead) for d in revs for lead in (True, False)]
+    base = {k: _Role(deque(maxlen=st.baseline_revs), deque()) for k in keys}
+    n_of = {d: r.n for d, r in revs.items()}
+    score = {d: np.full(n, np.nan) for d, n in n_of.items()}
+    smooth = {d: np.full(n, np.nan) for d, n in n_of.items()}
+    dxs = {d: np.full(n, np.nan) for d, n in n_of.items()}
+    dys = {d: np.full(n, np.nan) for d, n in n_of.items()}
+    rhos = {d: np.full(n, np.nan) for d, n in n_of.items()}
+    dls = {d: np.full(n, np.nan) for d, n in n_of.items()}
+    state = {d: _DrumState(recent=deque(maxlen=st.smooth_revs)) for d in revs}
+    episodes: list[SeamEpisode] = []
     for _, drum, i in rows:
         ro = roles[drum]
         lead = bool(ro.leading[i])
-        role = base[lead]
+        role = base[(drum, lead)]
         f = features[drum]
+        ds = state[drum]
         xi, yi, li = float(f.x[i]), float(f.y[i]), float(f.load_n[i])
+        t_i = int(revs[drum].t_mid_ns[i])
+        # a pause or a new pass ends an episode (the truth's episodes end too)
+        if ds.on and (ro.pass_index[i] != ro.pass_index[ds.last_hi]
+                      or (t_i - ds.last_t) * 1e-9 > st.max_gap_s):
+            episodes.append(ds.close(drum, revs[drum], False, score, dxs, dys, rhos, dls, st))
+        if ds.last_t and (t_i - ds.last_t) * 1e-9 > st.max_gap_s:
+            ds.recent.clear()
+        ds.last_t = t_i
+        a = v = 0.0
         if len(role.values) >= st.min_baseline_revs:
             bx, by, bl, sx, sy = role.baseline(st)
             a = (xi - bx) / sx
             v = (yi - by) / sy
-            score = math.hypot(a, v) if a > 0 else 0.0
-            scores[drum][i] = score
+            score[drum][i] = math.hypot(a, v) if a > 0 else 0.0
             dxs[drum][i] = xi - bx
             dys[drum][i] = yi - by
             dls[drum][i] = li / bl - 1.0 if bl > 0 else 0.0
-            contact = "roof" if v < 0 else "floor"
-            rx, ry = rock_direction(lead, contact)
-            ux, uy = xi - bx, yi - by
+            rx, ry = rock_direction(lead, "roof" if v < 0 else "floor")
             qx, qy = rx - xi, ry - yi
-            rhos[drum][i] = max(0.0, (ux * qx + uy * qy) / max(qx * qx + qy * qy, 1e-9))
-        val = float(scores[drum][i]) if np.isfinite(scores[drum][i]) else 0.0
-        recent[drum].append(val)
-        recent_sum[drum] += val
-        if len(recent[drum]) > st.smooth_revs:
-            recent_sum[drum] -= recent[drum].popleft()
-        smooth[drum][i] = recent_sum[drum] / len(recent[drum])
-        if smooth[drum][i] > st.off_score:
-            flagged[drum][i] = True
+            rhos[drum][i] = max(0.0, ((xi - bx) * qx + (yi - by) * qy)
+                                / max(qx * qx + qy * qy, 1e-9))
+        val = float(score[drum][i]) if np.isfinite(score[drum][i]) else 0.0
+        ds.recent.append(val)
+        sm = sum(ds.recent) / len(ds.recent)
+        smooth[drum][i] = sm
+        # --- hysteresis ---
+        if not ds.on and sm > st.on_score:
+            ds.on = True
+            ds.below = 0
+            # the episode started where the score first rose above the lower threshold
+            ds.start = ds.rising_from if ds.rising_from is not None else i
+            ds.last_hi = i
+            role.pending.clear()                    # its onset is no baseline
+        elif ds.on:
+            if sm > st.off_score:
+                ds.last_hi = i
+                ds.below = 0
+            else:
+                ds.below += 1
+                if ds.below >= st.off_revs:
+                    episodes.append(ds.close(drum, revs[drum], False, score, dxs, dys, rhos,
+                                             dls, st))
+            if ds.on and ds.last_hi - ds.start > st.max_episode_revs:
+                episodes.append(ds.close(drum, revs[drum], False, score, dxs, dys, rhos,
+                                         dls, st))
+                role.values.clear()                 # start the baseline afresh
+                role.pending.clear()
+        ds.rising_from = (None if sm <= st.off_score
+                          else (ds.rising_from if ds.rising_from is not None else i))
+        # --- baseline bookkeeping ---
+        if ds.on:
+            continue                                # rock: never baseline
         role.pending.append((drum, i, xi, yi, li))
-        # Revolutions older than the guard enter the baseline unless they were flagged;
-        # while the score is up the baseline stays frozen.
-        if not flagged[drum][i]:
-            while len(role.pending) > st.guard_revs:
-                dj, j, xj, yj, lj = role.pending.popleft()
-                if not flagged[dj][j]:
-                    role.values.append((xj, yj, lj))
-                    role.version += 1
-    episodes: list[SeamEpisode] = []
-    for drum, r in revs.items():
-        episodes += _episodes(drum, r, roles[drum], smooth[drum], scores[drum], dxs[drum],
-                              dys[drum], rhos[drum], dls[drum], st)
+        if sm > st.off_score and len(role.pending) <= st.max_pending_revs:
+            continue                                # wait: an episode may follow
+        while len(role.pending) > st.guard_revs:
+            _, _, xj, yj, lj = role.pending.popleft()
+            role.values.append((xj, yj, lj))
+            role.version += 1
+    for drum, ds in state.items():
+        if ds.on:
+            episodes.append(ds.close(drum, revs[drum], True, score, dxs, dys, rhos, dls, st))
+    episodes = [e for e in episodes if e.last_rev - e.first_rev + 1 >= st.min_revs]
     episodes.sort(key=lambda e: int(revs[e.drum].t_start_ns[e.first_rev]))
     return episodes, smooth
 
 
-def _episodes(drum: str, r: Revolutions, ro: RevolutionRoles, smooth: NDArray[np.float64],
-              score: NDArray[np.float64], dx: NDArray[np.float64], dy: NDArray[np.float64],
-              rho: NDArray[np.float64], dl: NDArray[np.float64],
-              st: SeamSettings) -> list[SeamEpisode]:
-    """Hysteresis over one drum's smoothed score."""
-    idx = np.flatnonzero(np.isfinite(smooth) & ro.cutting)
-    out: list[SeamEpisode] = []
-    on = False
-    start = last_hi = 0
-    below = 0
-    prev_t = None
-    for i in idx:
-        t = int(r.t_mid_ns[i])
-        gap = prev_t is not None and (t - prev_t) * 1e-9 > st.max_gap_s
-        prev_t = t
-        s = smooth[i]
-        if on and (gap or ro.pass_index[i] != ro.pass_index[last_hi]):
-            out.append(_make(drum, r, start, last_hi, False, score, dx, dy, rho, dl, st))
-            on = False
-        if not on:
-            if s > st.on_score:
-                on = True
-                below = 0
-                # back up to where the score first rose above the lower threshold
-                k = int(np.searchsorted(idx, i))
-                j = k
-                while j > 0 and smooth[idx[j - 1]] > st.off_score and \
-                        (r.t_mid_ns[idx[j]] - r.t_mid_ns[idx[j - 1]]) * 1e-9 <= st.max_gap_s:
-                    j -= 1
-                start = int(idx[j])
-                last_hi = int(i)
-            continue
-        if s > st.off_score:
-            last_hi = int(i)
-            below = 0
-        else:
-            below += 1
-            if below >= st.off_revs:
-                out.append(_make(drum, r, start, last_hi, False, score, dx, dy, rho, dl, st))
-                on = False
-    if on:
-        out.append(_make(drum, r, start, last_hi, True, score, dx, dy, rho, dl, st))
-    return [e for e in out if e.last_rev - e.first_rev + 1 >= st.min_revs]
+@dataclass(slots=True)
+class _DrumState:
+    """Hysteresis state of one drum."""
+
+    on: bool = False
+    start: int = 0
+    last_hi: int = 0
+    below: int = 0
+    last_t: int = 0
+    rising_from: int | None = None
+    recent: deque[float] = field(default_factory=deque)
+
+    def close(self, drum: str, r: Revolutions, open_end: bool,
+              score: dict[str, NDArray[np.float64]], dx: dict[str, NDArray[np.float64]],
+              dy: dict[str, NDArray[np.float64]], rho: dict[str, NDArray[np.float64]],
+              dl: dict[str, NDArray[np.float64]], st: SeamSettings) -> SeamEpisode:
+        self.on = False
+        self.below = 0
+        return _make(drum, r, self.start, self.last_hi, open_end, score[drum], dx[drum],
+                     dy[drum], rho[drum], dl[drum], st)
 
 
 def _make(drum: str, r: Revolutions, first: int, last: int, open_end: bool,

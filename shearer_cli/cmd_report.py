@@ -37,7 +37,7 @@ def report(
         "log, the truth to score against) [default: the estimate's source_log, if found].")
     ] = None,
     out_dir: Annotated[Path | None, typer.Option(
-        "--out-dir", file_okay=False, show_default=False,
+        "--out-dir", "-o", file_okay=False, show_default=False,
         help="Directory for report.json, report.html, figures/ and revolutions.parquet "
         "[default: INPUT's stem plus .report, in the current directory].")] = None,
     json_out: Annotated[bool, typer.Option(
