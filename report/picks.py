@@ -193,9 +193,12 @@ def _inflation(C: ComplexArray, var: float, scales: NDArray[np.int64]) -> NDArra
 class _Kappa:
     """Variance inflation by averaging length, interpolated between the scales."""
 
-    def __init__(self, C: ComplexArray, var: float, st: PickSettings) -> None:
+    def __init__(self, C: ComplexArray, var: float, st: PickSettings,
+                 floor: _Kappa | None = None) -> None:
         self.scales = np.unique(np.array([*st.windows, st.baseline_revs], dtype=np.int64))
         self.values = _inflation(C, var, self.scales)
+        if floor is not None:
+            self.values = np.maximum(self.values, floor.values)
 
     def __call__(self, m: int | NDArray[np.int64]) -> NDArray[np.float64]:
         return np.asarray(np.interp(m, self.scales, self.values), dtype=np.float64)
@@ -332,7 +335,8 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
     if n_tot < st.min_baseline_revs + 2:
         return events, sigma
     C = np.concatenate(([0.0 + 0.0j], np.cumsum(x)))
-    kappa = _Kappa(C, var, st)
+    kappa_all = _Kappa(C, var, st)
+    kappa = kappa_all
     n_tests = max(1.0, float(n_tot * len(st.windows)))
     lost: set[int] = set()
     cuts = np.concatenate(([0], np.flatnonzero(np.diff(seg) != 0) + 1, [n_tot]))
@@ -340,6 +344,9 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
     first = True
     for a_raw, b_raw in itertools.pairwise(cuts):
         a, b = int(a_raw), int(b_raw)
+        # The wander of the imbalance depends on how much the machine shakes (how
+        # imbalanced the other drum is): measured per pass, never below the whole log's.
+        kappa = _Kappa(C[a:b + 1] - C[a], var, st, floor=kappa_all)
         steps = _segment_steps(C, x, a, b, var, kappa, st)
         head_end = min(steps[0].onset if steps else b, a + st.refine_revs)
         head = x[a:head_end]
