@@ -31,19 +31,26 @@ def _f(x: Any, fmt: str = "{:.1f}") -> str:
     return fmt.format(x)
 
 
-def event_rows(doc: dict[str, Any]) -> list[list[str]]:
+def event_rows(doc: dict[str, Any], *, compact: bool = False) -> list[list[str]]:
     """One row per event: kind, drum, start, end, face, detail, confidence."""
     rows = []
     for e in doc["events"]:
         if e["kind"] == "pick_failure":
-            detail = (f"pick {e['pick_index']} at {math.degrees(e['pick_angle_rad']):.0f} deg "
-                      f"(p={e['pick_index_probability']:.2f}); imbalance "
-                      f"{100 * e['imbalance_step']:.1f} % of web")
+            if compact:
+                detail = (f"pick {e['pick_index']} @ {math.degrees(e['pick_angle_rad']):.0f} deg"
+                          f" (p {e['pick_index_probability']:.2f})")
+            else:
+                detail = (f"pick {e['pick_index']} at {math.degrees(e['pick_angle_rad']):.0f} "
+                          f"deg (p={e['pick_index_probability']:.2f}); imbalance "
+                          f"{100 * e['imbalance_step']:.1f} % of web")
             face = f"{e['face_start_m']:.1f} m"
         else:
-            detail = (f"{e['contact']}, severity {e['severity']:.2f} (rock share of load), "
-                      f"load {100 * e['load_rise']:+.0f} %")
-            face = f"{e['face_start_m']:.1f} - {_f(e['face_end_m'])} m"
+            if compact:
+                detail = f"{e['contact']}, severity {e['severity']:.2f}"
+            else:
+                detail = (f"{e['contact']}, severity {e['severity']:.2f} (rock share of load),"
+                          f" load {100 * e['load_rise']:+.0f} %")
+            face = f"{e['face_start_m']:.1f}-{_f(e['face_end_m'])} m"
         rows.append([e["kind"].replace("_", " "), e["drum"], _time(e["start_time_ns"]),
                      _time(e["end_time_ns"]), face, detail, f"{e['confidence']:.2f}"])
     return rows
@@ -62,7 +69,7 @@ def summary_rows(doc: dict[str, Any]) -> list[list[str]]:
 
     rows.append(["cutting revolutions", drum("left", "revolutions", fmt="{:.0f}"),
                  drum("right", "revolutions", fmt="{:.0f}")])
-    rows.append(["mean |T_c| [kN m]", drum("left", "T_c", "mean", scale=1e-3),
+    rows.append(["mean T_c [kN m]", drum("left", "T_c", "mean", scale=1e-3),
                  drum("right", "T_c", "mean", scale=1e-3)])
     rows.append(["peak |T_c| [kN m]", drum("left", "T_c", "peak", scale=1e-3),
                  drum("right", "T_c", "peak", scale=1e-3)])

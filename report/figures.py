@@ -147,13 +147,51 @@ def _smooth(x: NDArray[np.float64], n: int) -> NDArray[np.float64]:
         return np.where(den > 0, num / den, np.nan)
 
 
+def _event_lanes(ax: Any, events: Sequence[ReportEvent], where: str, t0_ns: int = 0,
+                 div: float = 1.0) -> None:
+    """One lane per drum: out-of-seam episodes as bars, lost picks as triangles.
+
+    ``where`` is ``"face"`` (x = face position) or ``"time"`` (x = time from ``t0_ns``
+    in units of ``div`` seconds). Labels of events close together are staggered.
+    """
+    lanes = {"left": 1.0, "right": 0.0}
+    last_label: dict[str, float] = {}
+    lim = ax.get_xlim()
+    near = 0.04 * abs(lim[1] - lim[0]) if lim[1] != lim[0] else 1.0
+    stagger: dict[str, int] = {}
+    for e in sorted(events, key=lambda e: e.start_time_ns):
+        y = lanes[e.drum]
+        if where == "face":
+            a = e.face_start_m
+            b = e.face_end_m if e.face_end_m is not None else e.face_start_m
+        else:
+            a = (e.start_time_ns - t0_ns) * 1e-9 / div
+            end = e.end_time_ns if e.end_time_ns is not None else e.start_time_ns
+            b = (end - t0_ns) * 1e-9 / div
+        lo, hi = min(a, b), max(a, b)
+        if e.kind == "out_of_seam":
+            ax.barh(y, max(hi - lo, near * 0.05), left=lo, height=0.5,
+                    color=CONTACT_COLOURS[str(e.extra["contact"])], alpha=0.85)
+        else:
+            ax.plot([a], [y], marker="v", ms=9, color=PICK_COLOUR, ls="none")
+            k = stagger.get(e.drum, 0) + 1 if abs(a - last_label.get(e.drum, -1e30)) < near else 0
+            stagger[e.drum] = k
+            last_label[e.drum] = a
+            ax.annotate(f"pick {e.extra['pick_index']}", (a, y), xytext=(4, 6 - 9 * (k % 3)),
+                        textcoords="offset points", fontsize=8, color=PICK_COLOUR)
+    ax.set_yticks([0, 1], ["right drum", "left drum"])
+    ax.set_ylim(-0.6, 1.6)
+
+
 def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
                 rstats: dict[str, RevolutionStats], passes: Sequence[Pass],
                 events: Sequence[ReportEvent]) -> bytes:
     """Torque, vertical force and specific energy along the face, events marked."""
     plt = _plt()
     with plt.rc_context(_RC):
-        fig, axes = plt.subplots(3, 1, figsize=(10, 8.5), sharex=True)
+        fig, axes_all = plt.subplots(4, 1, figsize=(10, 9.5), sharex=True,
+                                     gridspec_kw={"height_ratios": [0.7, 2, 2, 2]})
+        lane_ax, axes = axes_all[0], axes_all[1:]
         styles = ["-", "--", ":", "-."]
         for d, r in revs.items():
             ro = roles[d]
@@ -177,13 +215,9 @@ def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
                     ax.axvspan(min(e.face_start_m, f1), max(e.face_start_m, f1), alpha=0.18,
                                color=CONTACT_COLOURS[str(e.extra["contact"])], lw=0)
                 else:
-                    ax.axvline(e.face_start_m, color=PICK_COLOUR, lw=1.2, ls="-")
-            label = (f"{e.extra['contact']} ({e.drum[0].upper()})" if e.kind == "out_of_seam"
-                     else f"pick {e.extra['pick_index']} ({e.drum[0].upper()})")
-            axes[0].annotate(label, (e.face_start_m, 1.0), xycoords=("data", "axes fraction"),
-                             xytext=(2, -10), textcoords="offset points", fontsize=8,
-                             color=PICK_COLOUR if e.kind == "pick_failure"
-                             else CONTACT_COLOURS[str(e.extra["contact"])])
+                    ax.axvline(e.face_start_m, color=PICK_COLOUR, lw=1.0, ls="-")
+        _event_lanes(lane_ax, events, "face")
+        lane_ax.set_title("Loads along the face (5-revolution means) with the events", pad=8)
         axes[0].set_ylabel("|T_c| mean per rev. [kN m]")
         axes[1].set_ylabel("F_y mean per rev. [kN]")
         axes[2].set_ylabel("specific energy [MJ/m^3]")
@@ -197,7 +231,6 @@ def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
                     Line2D([], [], color=PICK_COLOUR, lw=1.2, label="pick failure")]
         labels = [h.get_label() for h in handles]
         rows = math.ceil(len(labels) / 4)
-        fig.suptitle("Loads along the face (5-revolution means) with the events", y=0.995)
         fig.tight_layout(rect=(0, 0.035 * rows, 1, 1))
         fig.legend(handles, labels, loc="lower center", ncol=4, framealpha=0.9,
                    bbox_to_anchor=(0.5, 0.0))
@@ -224,21 +257,8 @@ def timeline_figure(t_ns: NDArray[np.int64], face_m: NDArray[np.float64],
                      f"pass {p.index + 1}\n{p.leading} leads", ha="center", va="top",
                      fontsize=8, color="0.3")
         ax0.set_ylabel("face position (odometry) [m]")
-        lanes = {"left": 1.0, "right": 0.0}
-        for e in events:
-            y = lanes[e.drum]
-            a = (e.start_time_ns - t0) * 1e-9 / div
-            if e.kind == "out_of_seam":
-                end = e.end_time_ns if e.end_time_ns is not None else int(t_ns[-1])
-                b = (end - t0) * 1e-9 / div
-                ax1.barh(y, max(b - a, span / div * 0.003), left=a, height=0.5,
-                         color=CONTACT_COLOURS[str(e.extra["contact"])], alpha=0.85)
-            else:
-                ax1.plot([a], [y], marker="v", ms=10, color=PICK_COLOUR, ls="none")
-                ax1.annotate(f"pick {e.extra['pick_index']}", (a, y), xytext=(3, 8),
-                             textcoords="offset points", fontsize=8, color=PICK_COLOUR)
-        ax1.set_yticks([0, 1], ["right drum", "left drum"])
-        ax1.set_ylim(-0.6, 1.6)
+        ax1.set_xlim(ax0.get_xlim())
+        _event_lanes(ax1, events, "time", t0, div)
         ax1.set_xlabel(f"time from the start of the log [{unit}]")
         from matplotlib.lines import Line2D
         from matplotlib.patches import Patch
@@ -300,8 +320,13 @@ def evidence_figure(revs: dict[str, Revolutions], det: Detections, on_score: flo
             axes[0].plot(t[m], _smooth(np.abs(z[m]) * 100.0, 9), ".", ms=1.5,
                          color=DRUM_COLOURS[d], label=f"{d} drum")
             s = det.seam_score[d]
-            ms = np.isfinite(s)
-            axes[1].plot(t[ms], s[ms], lw=0.7, color=DRUM_COLOURS[d], label=f"{d} drum")
+            ms = np.flatnonzero(np.isfinite(s))
+            ts, ss = t[ms], s[ms].copy()
+            # no line across a stop
+            br = np.flatnonzero(np.diff(r.t_mid_ns[ms]) * 1e-9 > 10.0) + 1
+            ts = np.insert(ts, br, np.nan)
+            ss = np.insert(ss, br, np.nan)
+            axes[1].plot(ts, ss, lw=0.7, color=DRUM_COLOURS[d], label=f"{d} drum")
         for e in det.events:
             a = (e.start_time_ns - t0_ns) * 1e-9 / div
             if e.kind == "pick_failure":
@@ -314,7 +339,12 @@ def evidence_figure(revs: dict[str, Revolutions], det: Detections, on_score: flo
         axes[0].axhline(100.0 / 16.0, color="0.5", ls=":", lw=1.0)
         axes[0].text(0.0, 100.0 / 16.0, " one vane pick", va="bottom", fontsize=8, color="0.4",
                      transform=axes[0].get_yaxis_transform())
-        axes[0].legend(loc="upper left", markerscale=6)
+        from matplotlib.lines import Line2D
+
+        h0, _ = axes[0].get_legend_handles_labels()
+        axes[0].legend(handles=[*h0, Line2D([], [], color=PICK_COLOUR, lw=1.0,
+                                            label="pick failure (onset)")],
+                       loc="upper left", markerscale=6)
         axes[0].set_title("Detector evidence: pick imbalance (top) and out-of-seam score "
                           "(bottom)")
         axes[1].axhline(on_score, color="k", ls="--", lw=1.0)

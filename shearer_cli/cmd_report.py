@@ -82,6 +82,7 @@ def report(
 
 def _print_summary(doc: dict[str, object], where: Path) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     from report.document import event_rows, summary_rows
@@ -89,20 +90,20 @@ def _print_summary(doc: dict[str, object], where: Path) -> None:
     console = Console()
     summary = doc["summary"]
     assert isinstance(summary, dict)
-    console.print(f"[bold]{summary['verdict']}[/bold]")
+    console.print(f"[bold]{escape(str(summary['verdict']))}[/bold]")
     table = Table(show_header=True, header_style="bold")
     for col in ("", "left drum", "right drum"):
         table.add_column(col)
     for row in summary_rows(doc):  # type: ignore[arg-type]
-        table.add_row(*row)
+        table.add_row(*(escape(c) for c in row))
     console.print(table)
-    rows = event_rows(doc)  # type: ignore[arg-type]
+    rows = event_rows(doc, compact=True)  # type: ignore[arg-type]
     if rows:
         ev = Table(show_header=True, header_style="bold")
         for col in ("kind", "drum", "start", "end", "face", "detail", "conf."):
             ev.add_column(col)
         for row in rows[:20]:
-            ev.add_row(*row)
+            ev.add_row(*(escape(c) for c in row))
         console.print(ev)
         if len(rows) > 20:
             console.print(f"... and {len(rows) - 20} more events in report.json")
@@ -123,7 +124,7 @@ def _print_summary(doc: dict[str, object], where: Path) -> None:
         sc.add_row("out of seam", pct(s["recall"]), pct(s["precision"]), "-",
                    _m(s["face_start_error_m"]["median"]))
         console.print(sc)
-    console.print(f"report: {where / 'report.html'} and {where / 'report.json'}")
+    console.print(escape(f"report: {where / 'report.html'} and {where / 'report.json'}"))
 
 
 def _m(x: object) -> str:
