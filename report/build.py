@@ -79,6 +79,8 @@ class ReportResult:
     warnings: list[str]
     wall_s: float
     estimate_wall_s: float = 0.0
+    #: the log was damaged: the report covers its readable part (exit code 4)
+    damaged: str | None = None
 
 
 def output_paths(out_dir: Path) -> list[Path]:
@@ -117,7 +119,7 @@ def _write(path: Path, data: bytes, overwrite: bool) -> None:
 
 
 def _estimate_first(log: Path, out_dir: Path, params: ShearerParams, overwrite: bool,
-                    progress: ProgressFn | None) -> tuple[Path, float]:
+                    progress: ProgressFn | None) -> tuple[Path, float, str | None]:
     """Run `shearer estimate` with the design suited to detection (odd drum orders)."""
     from estimator.pipeline import EstimateOptions, estimate_log
 
@@ -125,7 +127,7 @@ def _estimate_first(log: Path, out_dir: Path, params: ShearerParams, overwrite: 
     res = estimate_log(log, out_dir / "estimate", params,
                        EstimateOptions(design="harmonic7-odd"), overwrite=overwrite,
                        progress=progress)
-    return res.parquet, res.wall_s
+    return res.parquet, res.wall_s, res.damaged
 
 
 def _resolve_log(est: Estimate, given: Path | None) -> Path | None:
@@ -217,12 +219,13 @@ def make_report(input_path: Path, options: ReportOptions, *,
     _check_outputs(out_dir, options.overwrite)
     params = load_params(options.params_path)
     est_wall = 0.0
+    damaged: str | None = None
     log_path: Path | None = options.log
     if input_path.suffix.lower() == ".mcap":
         if not input_path.is_file():
             raise ReportInputError(f"{input_path}: no such log file")
-        parquet, est_wall = _estimate_first(input_path, out_dir, params, options.overwrite,
-                                            progress)
+        parquet, est_wall, damaged = _estimate_first(input_path, out_dir, params,
+                                                     options.overwrite, progress)
         log_path = input_path
     else:
         parquet = input_path
@@ -230,6 +233,10 @@ def make_report(input_path: Path, options: ReportOptions, *,
     est = read_estimate(parquet)
     if est.n < 100:
         raise NoCuttingError(f"{parquet}: only {est.n} estimator steps; nothing to report")
+    damaged = damaged or (est.metadata.get("damaged") or None)
+    if damaged:
+        warnings.append(f"{log_path or parquet}: damaged ({damaged}); the report covers the "
+                        "readable part")
     digest = est.metadata.get("params_digest")
     if digest and params.digest and digest != params.digest:
         warnings.append(f"{parquet}: estimated with parameters {digest}, reporting with "
@@ -314,7 +321,7 @@ def make_report(input_path: Path, options: ReportOptions, *,
     text = json.dumps(doc, indent=1, allow_nan=False, default=_json_default)
     _write(out_dir / "report.json", text.encode("utf-8"), options.overwrite)
     return ReportResult(doc, out_dir / "report.json", out_dir / "report.html", paths, failed,
-                        warnings, time.perf_counter() - started, est_wall)
+                        warnings, time.perf_counter() - started, est_wall, damaged)
 
 
 _OUR_FIGURES = ("timeline.png", "face.png", "evidence.png", "angle.png", "angle_pick*.png",

@@ -56,7 +56,8 @@ def report(
     """Report force statistics, lost picks and out-of-seam cutting of a shift.
 
     Exit codes: 0 done, 1 an event of a --fail-on kind was found, 2 usage error or
-    outputs exist (use --force), 3 bad input, 4 damaged log, 5 the estimator diverged.
+    outputs exist (use --force), 3 bad input, 4 damaged log (the readable part was
+    reported), 5 the estimator diverged.
     """
     from report.build import ReportOptions, make_report
 
@@ -78,6 +79,8 @@ def report(
     if result.failed_kinds:
         typer.echo(f"shearer: found {', '.join(result.failed_kinds)} (--fail-on)", err=True)
         raise typer.Exit(int(ExitCode.FOUND))
+    if result.damaged:
+        raise typer.Exit(int(ExitCode.DAMAGED))
 
 
 def _print_summary(doc: dict[str, object], where: Path) -> None:

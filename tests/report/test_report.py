@@ -248,3 +248,18 @@ def test_failure_midway_leaves_no_report(demo_estimate: Path, tmp_path: Path,
         make_report(demo_estimate, ReportOptions(out_dir=tmp_path, figures=False))
     assert not (tmp_path / "report.json").exists()
     assert not [p for p in tmp_path.rglob("*") if p.name.startswith(".")]
+
+
+def test_cli_damaged_log_exit_4(plain_estimate: Path, tmp_path: Path,
+                                no_figures: None) -> None:
+    # shearer estimate marks the estimate of a damaged log; the report says so and
+    # exits with 4 after reporting the readable part
+    table = pq.read_table(plain_estimate)
+    meta = dict(table.schema.metadata or {})
+    meta[b"damaged"] = b"chunk at byte 1234 lost (CRC)"
+    damaged = tmp_path / "damaged.parquet"
+    pq.write_table(table.replace_schema_metadata(meta), damaged)
+    r = _cli(str(damaged), "--out-dir", str(tmp_path / "d"), "-q")
+    assert r.exit_code == 4, r.output
+    assert "damaged (chunk at byte 1234 lost (CRC))" in r.stderr
+    assert (tmp_path / "d" / "report.json").exists()
