@@ -29,8 +29,11 @@ STOPPED_FRACTION = 0.2
 SUMP_FRACTION = 0.7
 #: ... for longer than this at the start of a pass [s].
 SUMP_MIN_S = 20.0
-#: A drum cuts when its mean torque exceeds this share of the rated drum torque [-].
+#: A drum cuts when its mean torque exceeds this share of the rated drum torque [-] ...
 CUTTING_TORQUE_FRACTION = 0.15
+#: ... and is in the coal at all above this share (the first lines of a sump-in, which
+#: the out-of-seam detector watches too) [-].
+TOUCHING_TORQUE_FRACTION = 0.04
 #: Steady cutting: the torque is at least this share of its local median [-] ...
 STEADY_TORQUE_FRACTION = 0.8
 #: ... over this many cutting revolutions either side.
@@ -77,7 +80,8 @@ class RevolutionRoles:
     cutting: NDArray[np.bool_]      # valid turn, moving, loaded
     full_web: NDArray[np.bool_]     # cutting and past the sump-in
     steady: NDArray[np.bool_]       # full web, at working speed, load near its local level
-    even_speed: NDArray[np.bool_]   # cutting at a speed that does not ramp
+    even_speed: NDArray[np.bool_]   # in the coal (light loads too), speed not ramping
+    slow: NDArray[np.bool_]         # below the sump-in speed share of the cutting speed
 
 
 def drum_spacing_m(params: ShearerParams) -> float:
@@ -146,19 +150,22 @@ def roles_of(revs: Revolutions, passes: list[Pass], params: ShearerParams) -> Re
     v_cut = params.haulage.cut_speed
     moving = (np.sign(revs.haul_m_s) == direction) & (
         np.abs(revs.haul_m_s) > STOPPED_FRACTION * v_cut)
-    loaded = np.abs(revs.mean["T_c"]) > CUTTING_TORQUE_FRACTION * rated_drum_torque(params)
-    cutting = revs.valid & moving & loaded & (direction != 0)
+    load = np.abs(revs.mean["T_c"])
+    touching = revs.valid & moving & (direction != 0) & (
+        load > TOUCHING_TORQUE_FRACTION * rated_drum_torque(params))
+    cutting = touching & (load > CUTTING_TORQUE_FRACTION * rated_drum_torque(params))
     leading = (direction > 0) == (revs.drum == "right")
     fast = np.abs(revs.haul_m_s) >= SUMP_FRACTION * v_cut
     v = revs.haul_m_s
     dv = np.full(n, np.inf)
     if n >= 3:
         dv[1:-1] = np.abs(v[2:] - v[:-2])
-    even = cutting & (dv <= STEADY_SPEED_CHANGE * v_cut)
-    steady = (even & full_web & fast & _near_local_level(np.abs(revs.mean["T_c"]), cutting)
+    even = touching & (dv <= STEADY_SPEED_CHANGE * v_cut)
+    steady = (even & cutting & full_web & fast
+              & _near_local_level(np.abs(revs.mean["T_c"]), cutting)
               & ~_entries(revs.t_mid_ns, cutting))
     return RevolutionRoles(pass_index, direction, leading & (direction != 0), cutting,
-                           cutting & full_web, steady, even)
+                           cutting & full_web, steady, even, ~fast)
 
 
 def _entries(t_ns: NDArray[np.int64], cutting: NDArray[np.bool_]) -> NDArray[np.bool_]:

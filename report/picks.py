@@ -81,10 +81,10 @@ class PickSettings:
     confirm_fraction: float = 0.5
     #: Uncertainty of the imbalance level across a change of drum role (templates of
     #: the leading and trailing drum differ) [share of the level].
-    role_change_sd: float = 0.25
+    role_change_sd: float = 0.12
     #: Imbalance a healthy drum may show (pick-to-pick differences, estimator bias)
     #: [share of the web].
-    healthy_sd: float = 0.004
+    healthy_sd: float = 0.002
 
     def __post_init__(self) -> None:
         if self.glr_threshold <= 0 or self.min_step < 0 or not self.windows:

@@ -61,6 +61,8 @@ __all__ = ["SeamEpisode", "SeamFeatures", "SeamSettings", "detect_out_of_seam",
 R_N_ROCK = 0.7
 #: Drum angle from the travel direction at which rock is met [rad] (top or bottom).
 CONTACT_ANGLE_RAD = math.radians(75.0)
+#: Revolutions averaged in a sump-in before the score (light loads) [-].
+SLOW_REVS = 9
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,8 +178,11 @@ def detect_out_of_seam(
                  for i in np.flatnonzero(roles[drum].even_speed
                                          & np.isfinite(features[drum].x))]
     rows.sort()
-    keys = [(d, lead) for d in revs for lead in (True, False)]
+    # a sump-in (slow, light, part of the web) cuts with other force ratios than full
+    # speed: a baseline of its own
+    keys = [(d, lead, slow) for d in revs for lead in (True, False) for slow in (True, False)]
     base = {k: _Role(deque(maxlen=st.baseline_revs), deque()) for k in keys}
+    pass_of: dict[tuple[str, bool, bool], int] = {}
     n_of = {d: r.n for d, r in revs.items()}
     score = {d: np.full(n, np.nan) for d, n in n_of.items()}
     smooth = {d: np.full(n, np.nan) for d, n in n_of.items()}
@@ -190,7 +195,14 @@ def detect_out_of_seam(
     for _, drum, i in rows:
         ro = roles[drum]
         lead = bool(ro.leading[i])
-        role = base[(drum, lead)]
+        key = (drum, lead, bool(ro.slow[i]))
+        role = base[key]
+        if key[2] and pass_of.get(key) != int(ro.pass_index[i]):
+            # a sump-in's ratios change as the web engages: only this pass's count
+            role.values.clear()
+            role.pending.clear()
+            role.cached = None
+            pass_of[key] = int(ro.pass_index[i])
         f = features[drum]
         ds = state[drum]
         xi, yi, li = float(f.x[i]), float(f.y[i]), float(f.load_n[i])
@@ -201,6 +213,9 @@ def detect_out_of_seam(
             episodes.append(ds.close(drum, revs[drum], False, score, dxs, dys, rhos, dls, st))
         if ds.last_t and (t_i - ds.last_t) * 1e-9 > st.max_gap_s:
             ds.recent.clear()
+            ds.slow_dev.clear()
+            ds.slow_rev.clear()
+            ds.slow_edge.clear()
         ds.last_t = t_i
         a = v = 0.0
         if len(role.values) >= st.min_baseline_revs:
@@ -217,14 +232,31 @@ def detect_out_of_seam(
                                 / max(qx * qx + qy * qy, 1e-9))
         val = float(score[drum][i]) if np.isfinite(score[drum][i]) else 0.0
         ds.recent.append(val)
-        sm = sum(ds.recent) / len(ds.recent)
+        sm = edge = sum(ds.recent) / len(ds.recent)
+        if ro.slow[i]:
+            # A sump-in cuts a part of the web at half speed: light loads, noisy ratios.
+            # The standardised change averaged over SLOW_REVS revolutions first (a
+            # lasting change gains the square root of their number over the noise).
+            ds.slow_dev.append((a, v))
+            ds.slow_rev.append(i)
+            ds.slow_edge.append(edge)
+            k = len(ds.slow_dev)
+            ma = sum(p[0] for p in ds.slow_dev) / k
+            mv = sum(p[1] for p in ds.slow_dev) / k
+            sm = max(sm, math.sqrt(k) * math.hypot(ma, mv) if ma > 0 else 0.0)
+        else:
+            ds.slow_dev.clear()
+            ds.slow_rev.clear()
+            ds.slow_edge.clear()
         smooth[drum][i] = sm
         # --- hysteresis ---
         if not ds.on and sm > st.on_score:
             ds.on = True
             ds.below = 0
             # the episode started where the score first rose above the lower threshold
-            ds.start = ds.rising_from if ds.rising_from is not None else i
+            ds.start = (ds.rising_from if ds.rising_from is not None
+                        else (i if edge > st.off_score or not ro.slow[i]
+                              else _first_above(ds.slow_rev, ds.slow_edge, st.off_score, i)))
             ds.last_hi = i
             role.pending.clear()                    # its onset is no baseline
         elif ds.on:
@@ -241,7 +273,8 @@ def detect_out_of_seam(
                                          dls, st))
                 role.values.clear()                 # start the baseline afresh
                 role.pending.clear()
-        ds.rising_from = (None if sm <= st.off_score
+        # the start of an episode: where the short score (3 revolutions) first rose
+        ds.rising_from = (None if edge <= st.off_score
                           else (ds.rising_from if ds.rising_from is not None else i))
         # --- baseline bookkeeping ---
         if ds.on:
@@ -261,6 +294,19 @@ def detect_out_of_seam(
     return episodes, smooth
 
 
+def _first_above(revs_: deque[int], edge: deque[float], level: float, default: int) -> int:
+    """The latest run of revolutions whose short score is above ``level``: its first one.
+
+    With the long average of a sump-in, an episode can start before the short score of
+    its revolution shows it; its start is then the most recent rise of the short score
+    (the middle of the long window when there is none).
+    """
+    for j in range(len(revs_) - 1, -1, -1):
+        if edge[j] > level and (j == 0 or edge[j - 1] <= level):
+            return revs_[j]
+    return revs_[len(revs_) // 2] if revs_ else default
+
+
 @dataclass(slots=True)
 class _DrumState:
     """Hysteresis state of one drum."""
@@ -272,6 +318,9 @@ class _DrumState:
     last_t: int = 0
     rising_from: int | None = None
     recent: deque[float] = field(default_factory=deque)
+    slow_dev: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=SLOW_REVS))
+    slow_rev: deque[int] = field(default_factory=lambda: deque(maxlen=SLOW_REVS))
+    slow_edge: deque[float] = field(default_factory=lambda: deque(maxlen=SLOW_REVS))
 
     def close(self, drum: str, r: Revolutions, open_end: bool,
               score: dict[str, NDArray[np.float64]], dx: dict[str, NDArray[np.float64]],

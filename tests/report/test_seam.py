@@ -26,7 +26,7 @@ def _drum(drum: str, n: int, leading: bool) -> tuple[Revolutions, RevolutionRole
                     {q: np.zeros((n, 2), complex) for q in ("F_x", "F_y", "T_c")})
     ones = np.ones(n, dtype=bool)
     roles = RevolutionRoles(np.zeros(n, dtype=np.int64), np.ones(n, dtype=np.int64),
-                            ones if leading else ~ones, ones, ones, ones, ones)
+                            ones if leading else ~ones, ones, ones, ones, ones, ~ones)
     return r, roles
 
 
