@@ -120,7 +120,7 @@ def angle_figure(est: Estimate, revs: Revolutions, roles: RevolutionRoles,
                 ax.plot(centres, avg, color=colour, lw=2.2, label=text, zorder=3)
             ax.set_ylabel(f"{names[q]} [{unit}]")
         axes[0].plot([], [], color="0.78", lw=0.8, label="single revolutions (reference)")
-        axes[0].legend(loc="upper right", framealpha=0.9)
+        axes[0].legend(loc="best", framealpha=0.9)
         axes[-1].set_xlabel(f"drum angle theta_d{drum[0]} (reference pick from +x) [deg]")
         axes[-1].set_xlim(0, 360)
         axes[-1].set_xticks(range(0, 361, 45))

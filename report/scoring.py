@@ -95,6 +95,7 @@ def _score_picks(det: list[ReportEvent], truth: list[dict[str, Any]], offset_m: 
     face_err: list[float] = []
     angle_err: list[float] = []
     index_ok = 0
+    matches: list[dict[str, Any]] = []
     for i, j in matched.items():
         e, t = det[i], truth[j]
         t0 = int(t["start_time_ns"])
@@ -102,11 +103,21 @@ def _score_picks(det: list[ReportEvent], truth: list[dict[str, Any]], offset_m: 
         ct = cutting_times.get(e.drum, np.zeros(0, dtype=np.int64))
         latency_revs.append(float(np.count_nonzero((ct > t0) & (ct <= e.detected_time_ns))))
         face_err.append(abs(e.face_start_m + offset_m - float(t["face_start_m"])))
+        err = None
         if "pick_angle_rad" in t:
             d = float(e.extra["pick_angle_rad"]) - float(t["pick_angle_rad"])
-            angle_err.append(abs(math.remainder(d, 2.0 * math.pi)))
+            err = abs(math.remainder(d, 2.0 * math.pi))
+            angle_err.append(err)
         if e.extra.get("pick_index") == t.get("pick_index"):
             index_ok += 1
+        matches.append({"drum": e.drum, "true_start_time_ns": t0,
+                        "detected_time_ns": e.detected_time_ns,
+                        "latency_s": round(latency_s[-1], 2),
+                        "latency_revolutions": latency_revs[-1],
+                        "face_error_m": round(face_err[-1], 3),
+                        "true_pick_index": t.get("pick_index"),
+                        "pick_index": e.extra.get("pick_index"),
+                        "angle_error_rad": None if err is None else round(err, 4)})
     n_t, n_d, tp = len(truth), len(det), len(matched)
     return {
         "true": n_t, "detected": n_d, "matched": tp,
@@ -114,6 +125,7 @@ def _score_picks(det: list[ReportEvent], truth: list[dict[str, Any]], offset_m: 
         "latency_s": _stats(latency_s), "latency_revolutions": _stats(latency_revs),
         "face_error_m": _stats(face_err), "angle_error_rad": _stats(angle_err),
         "pick_index_correct": _ratio(index_ok, tp),
+        "matches": sorted(matches, key=lambda m: m["true_start_time_ns"]),
         "missed": [_brief(truth[j]) for j in range(n_t) if j not in matched.values()],
         "false": [_brief(det[i].to_json()) for i in range(n_d) if i not in matched],
     }
@@ -156,15 +168,23 @@ def _score_seam(det: list[ReportEvent], truth: list[dict[str, Any]], offset_m: f
     start_err: list[float] = []
     end_err: list[float] = []
     contact_ok = 0
+    matches: list[dict[str, Any]] = []
     for t, hit in zip(truth, found, strict=True):
         if hit is None:
             continue
         e = det[hit]
         start_err.append(abs(e.face_start_m + offset_m - float(t["face_start_m"])))
+        end_e = None
         if t.get("face_end_m") is not None and e.face_end_m is not None:
-            end_err.append(abs(e.face_end_m + offset_m - float(t["face_end_m"])))
+            end_e = abs(e.face_end_m + offset_m - float(t["face_end_m"]))
+            end_err.append(end_e)
         if e.extra.get("contact") == t.get("contact"):
             contact_ok += 1
+        matches.append({"drum": e.drum, "true_start_time_ns": int(t["start_time_ns"]),
+                        "depth_m": t.get("depth_m"), "eligible": eligible(t),
+                        "face_start_error_m": round(start_err[-1], 3),
+                        "face_end_error_m": None if end_e is None else round(end_e, 3),
+                        "contact_correct": e.extra.get("contact") == t.get("contact")})
     elig = [k for k, t in enumerate(truth) if eligible(t)]
     found_elig = [k for k in elig if found[k] is not None]
     depths = [float(truth[k].get("depth_m", math.nan)) for k in range(len(truth))
@@ -181,6 +201,7 @@ def _score_seam(det: list[ReportEvent], truth: list[dict[str, Any]], offset_m: f
         "face_start_error_m": _stats(start_err), "face_end_error_m": _stats(end_err),
         "contact_correct": _ratio(contact_ok, n_found),
         "shallowest_found_depth_m": (round(min(depths), 4) if depths else None),
+        "matches": matches,
         "missed": [_brief(truth[k]) for k in range(len(truth)) if found[k] is None],
         "false": [_brief(det[i].to_json()) for i in range(len(det)) if not correct[i]],
     }
