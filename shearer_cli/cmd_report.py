@@ -34,12 +34,13 @@ def report(
     log: Annotated[Path | None, typer.Option(
         "--log", dir_okay=False, show_default=False,
         help="The shift log the estimate came from (arm angles, pitch and, for a simulated "
-        "log, the truth to score against) [default: the estimate's source_log, if found].")
+        "log, the truth to score against); default: the estimate's source_log, if it is "
+        "still there.")
     ] = None,
     out_dir: Annotated[Path | None, typer.Option(
         "--out-dir", "-o", file_okay=False, show_default=False,
-        help="Directory for report.json, report.html, figures/ and revolutions.parquet "
-        "[default: INPUT's stem plus .report, in the current directory].")] = None,
+        help="Directory for report.json, report.html, figures/ and revolutions.parquet; "
+        "default: INPUT's stem plus .report, in the current directory.")] = None,
     json_out: Annotated[bool, typer.Option(
         "--json", help="Print the JSON report on stdout instead of the summary.")] = False,
     fail_on: Annotated[str | None, typer.Option(
