@@ -1,8 +1,9 @@
 """Acceptance on seeds the detectors were not tuned on (slow: minutes to hours).
 
-The thresholds were chosen on seeds 1-3 (docs/report.md). Here: ``demo`` seeds 11-13,
-the full ``plain-coal`` log for seeds 11-12 and 2-hour ``shift`` slices of seeds 11-14
-with twelve lost picks per drum and shift (the default, one, gives too few to count),
+The thresholds were chosen on seeds 1-3 and the shift of seed 11 (docs/report.md).
+Here: ``demo`` seeds 21-23, the full ``plain-coal`` log for seeds 21-22 and 2-hour
+``shift`` slices of seeds 12-16 with twelve lost picks per drum and shift (the default,
+one, gives too few to count),
 each simulated, estimated with ``harmonic7-odd`` and reported. The criteria (the
 issue's): lost picks recall and precision >= 95 %, median latency <= 20 revolutions;
 out-of-seam episodes at least 2 m long and 0.1 m deep recall >= 95 %, precision >= 95 %,
@@ -12,6 +13,7 @@ shift in under a minute beyond the estimate.
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -42,13 +44,16 @@ def _report(tmp: Path, scenario: str, seed: int, duration: float | None,
 
 def _many_picks(tmp: Path) -> ShearerParams:
     text = default_params_path().read_text()
+    many = re.sub(r"^lost_pick_rate\s*=\s*[0-9.]+", "lost_pick_rate = 12.0", text,
+                  flags=re.MULTILINE)
+    assert many != text
     path = tmp / "picks12.toml"
-    path.write_text(text.replace("lost_pick_rate = 1.0 ", "lost_pick_rate = 12.0 "))
+    path.write_text(many)
     return load_params(path)
 
 
 def test_healthy_plain_coal_has_no_event(tmp_path: Path, params: ShearerParams) -> None:
-    for seed in (11, 12):
+    for seed in (21, 22):
         doc = _report(tmp_path, "plain-coal", seed, None, params)
         assert doc["events"] == [], seed
 
@@ -77,9 +82,9 @@ def _totals(docs: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def test_demo_and_shift_slices(tmp_path: Path, params: ShearerParams) -> None:
-    docs = [_report(tmp_path, "demo", s, None, params) for s in (11, 12, 13)]
+    docs = [_report(tmp_path, "demo", s, None, params) for s in (21, 22, 23)]
     many = _many_picks(tmp_path)
-    docs += [_report(tmp_path, "shift", s, 7200.0, many) for s in (11, 12, 13, 14)]
+    docs += [_report(tmp_path, "shift", s, 7200.0, many) for s in (12, 13, 14, 15, 16)]
     tot = _totals(docs)
     p, s = tot["picks"], tot["seam"]
     assert p["matched"] / p["true"] >= 0.95, tot
