@@ -405,13 +405,16 @@ def calibrate_log(log: Path, output: Path, params: ShearerParams,
     ManoeuvreMissingError, CalibrationError
         See :func:`fit_log`.
     """
+    from formats.atomic import AtomicOutput
+    from formats.errors import OutputExistsError
+
     output = Path(output)
     if output.exists() and not overwrite:
-        from formats.errors import OutputExistsError
-
         raise OutputExistsError(f"{output}: already exists (use --force to replace it)")
     if output.is_dir():
         raise CalibrationError(f"{output}: is a directory, expected a file name")
+    # a missing or read-only directory fails here, not after the fit: try a temporary file
+    AtomicOutput(output, overwrite=True).discard()
     result = fit_log(log, params, options, progress=progress)
     g, s = result.calibration.gains, result.calibration.sigma
     comment = "\n".join(f"{n} = {gi:.6g} +- {si:.2g} N per unit strain"

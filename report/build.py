@@ -30,6 +30,7 @@ from .inputs import Estimate, LogExtras, read_estimate, read_log_extras
 from .motion import drum_axis_speed
 from .passes import Pass, RevolutionRoles, find_passes, roles_of
 from .picks import PickSettings
+from .quality import EstimateQuality, estimate_quality
 from .revolutions import DRUMS, FORCES_OF, Revolutions, cut_revolutions
 from .scoring import face_offset, score
 from .seam import SeamSettings, seam_features
@@ -81,6 +82,8 @@ class ReportResult:
     estimate_wall_s: float = 0.0
     #: the log was damaged: the report covers its readable part (exit code 4)
     damaged: str | None = None
+    #: the estimator diverged somewhere in the shift (exit code 5)
+    diverged: bool = False
 
 
 def output_paths(out_dir: Path) -> list[Path]:
@@ -233,10 +236,12 @@ def make_report(input_path: Path, options: ReportOptions, *,
     est = read_estimate(parquet)
     if est.n < 100:
         raise NoCuttingError(f"{parquet}: only {est.n} estimator steps; nothing to report")
-    damaged = damaged or (est.metadata.get("damaged") or None)
+    quality = estimate_quality(est.metadata, est.t_ns, est.gap, str(log_path or parquet))
+    damaged = damaged or quality.damaged
     if damaged:
-        warnings.append(f"{log_path or parquet}: damaged ({damaged}); the report covers the "
-                        "readable part")
+        warnings.append(f"{log_path or parquet}: damaged ({damaged.splitlines()[0]}); the "
+                        "report covers the readable part")
+    warnings.extend(quality.warnings)
     digest = est.metadata.get("params_digest")
     if digest and params.digest and digest != params.digest:
         warnings.append(f"{parquet}: estimated with parameters {digest}, reporting with "
@@ -293,12 +298,13 @@ def make_report(input_path: Path, options: ReportOptions, *,
         },
         "statistics": {**stats, "face_bins": bins, "face_bin_m": options.face_bin_m},
         "score": scored,
+        "estimate_quality": quality.document,
         "warnings": warnings,
     }
     t_fig = time.perf_counter()
     figure_files: list[tuple[str, bytes, str]] = []
     if options.figures:
-        figure_files = _figures(est, revs, roles, rstats, passes, det, options)
+        figure_files = _figures(est, revs, roles, rstats, passes, det, options, quality)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     if figure_files:
@@ -321,7 +327,8 @@ def make_report(input_path: Path, options: ReportOptions, *,
     text = json.dumps(doc, indent=1, allow_nan=False, default=_json_default)
     _write(out_dir / "report.json", text.encode("utf-8"), options.overwrite)
     return ReportResult(doc, out_dir / "report.json", out_dir / "report.html", paths, failed,
-                        warnings, time.perf_counter() - started, est_wall, damaged)
+                        warnings, time.perf_counter() - started, est_wall, damaged,
+                        quality.diverged)
 
 
 _OUR_FIGURES = ("timeline.png", "face.png", "evidence.png", "angle.png", "angle_pick*.png",
@@ -375,11 +382,13 @@ def _summary(events: list[ReportEvent], passes: list[Pass], failed: list[str],
 
 def _figures(est: Estimate, revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
              rstats: dict[str, RevolutionStats], passes: list[Pass], det: Detections,
-             options: ReportOptions) -> list[tuple[str, bytes, str]]:
+             options: ReportOptions,
+             quality: EstimateQuality | None = None) -> list[tuple[str, bytes, str]]:
     from . import figures as fg
 
     out: list[tuple[str, bytes, str]] = []
-    out.append(("timeline.png", fg.timeline_figure(est.t_ns, est.face_m, passes, det.events),
+    out.append(("timeline.png", fg.timeline_figure(est.t_ns, est.face_m, passes, det.events,
+                                                 [] if quality is None else quality.windows),
                 "Shift timeline: face position with the passes (shaded by leading drum) and "
                 "the events of each drum."))
     out.append(("face.png", fg.face_figure(revs, roles, rstats, passes, det.events),

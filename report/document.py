@@ -153,8 +153,12 @@ def render_html(doc: dict[str, Any], figures: list[tuple[str, str]]) -> str:
           f"{html.escape(str(inp.get('params_name')))}</code>; estimator design "
           f"<code>{html.escape(str(inp.get('design')))}</code>.</p>",
         f"<p class='verdict {cls}'>{html.escape(verdict)}</p>",
-        "<h2>Events</h2>",
     ]
+    if doc.get("warnings"):
+        parts.append("<h2>What the log and the estimate say about themselves</h2><ul "
+                     "class='warnings'>" + "".join(f"<li>{html.escape(str(w))}</li>"
+                                                   for w in doc["warnings"]) + "</ul>")
+    parts.append("<h2>Events</h2>")
     if n_ev:
         parts.append(_table(["kind", "drum", "start (UTC)", "end (UTC)", "face position",
                              "detail", "confidence"], event_rows(doc)))

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from .detect import Detections, ReportEvent
 from .inputs import Estimate
 from .passes import Pass, RevolutionRoles
+from .quality import TimeWindow
 from .revolutions import FORCES_OF, Revolutions
 from .stats import RevolutionStats
 
@@ -33,6 +34,8 @@ __all__ = ["angle_figure", "evidence_figure", "face_figure", "spectrum_figure",
 DRUM_COLOURS = {"left": "#1f77b4", "right": "#d62728"}
 CONTACT_COLOURS = {"roof": "#8c564b", "floor": "#2ca02c"}
 PICK_COLOUR = "#9467bd"
+WINDOW_COLOURS = {"dropout": "0.45", "diverged": "#d62728"}
+WINDOW_LABELS = {"dropout": "sensor dropout (prediction only)", "diverged": "estimator diverged"}
 _RC = {"font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "legend.fontsize": 9,
        "xtick.labelsize": 9, "ytick.labelsize": 9, "axes.grid": True, "grid.alpha": 0.3}
 
@@ -238,8 +241,13 @@ def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
 
 
 def timeline_figure(t_ns: NDArray[np.int64], face_m: NDArray[np.float64],
-                    passes: Sequence[Pass], events: Sequence[ReportEvent]) -> bytes:
-    """The shift: face position against time, passes and the events of each drum."""
+                    passes: Sequence[Pass], events: Sequence[ReportEvent],
+                    windows: Sequence[TimeWindow] = ()) -> bytes:
+    """The shift: face position against time, passes and the events of each drum.
+
+    ``windows``: stretches the estimate flagged (sensor dropouts: prediction only;
+    divergence), hatched on both panels.
+    """
     plt = _plt()
     t0 = int(t_ns[0])
     span = (int(t_ns[-1]) - t0) * 1e-9
@@ -259,6 +267,12 @@ def timeline_figure(t_ns: NDArray[np.int64], face_m: NDArray[np.float64],
         ax0.set_ylabel("face position (odometry) [m]")
         ax1.set_xlim(ax0.get_xlim())
         _event_lanes(ax1, events, "time", t0, div)
+        flagged = {w.what for w in windows}
+        for w in windows:
+            a, b = (w.start_ns - t0) * 1e-9 / div, (w.end_ns - t0) * 1e-9 / div
+            for ax in (ax0, ax1):
+                ax.axvspan(a, b, facecolor="none", edgecolor=WINDOW_COLOURS[w.what],
+                           hatch="////", lw=0.8, zorder=0.5)
         ax1.set_xlabel(f"time from the start of the log [{unit}]")
         from matplotlib.lines import Line2D
         from matplotlib.patches import Patch
@@ -266,8 +280,11 @@ def timeline_figure(t_ns: NDArray[np.int64], face_m: NDArray[np.float64],
         ax1.legend(handles=[Patch(color=CONTACT_COLOURS["roof"], label="roof contact"),
                             Patch(color=CONTACT_COLOURS["floor"], label="floor contact"),
                             Line2D([], [], marker="v", color=PICK_COLOUR, ls="none",
-                                   label="pick failure (onset)")],
-                   loc="upper center", bbox_to_anchor=(0.5, -0.35), ncol=3, framealpha=0.9)
+                                   label="pick failure (onset)")]
+                   + [Patch(facecolor="none", edgecolor=WINDOW_COLOURS[k], hatch="////",
+                            label=WINDOW_LABELS[k]) for k in WINDOW_COLOURS if k in flagged],
+                   loc="upper center", bbox_to_anchor=(0.5, -0.35), ncol=3 + len(flagged),
+                   framealpha=0.9)
         ax0.set_title("Shift timeline: where the machine was and what the report found")
         fig.tight_layout()
         return _png(fig)

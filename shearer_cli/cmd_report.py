@@ -80,6 +80,8 @@ def report(
     if result.failed_kinds:
         typer.echo(f"shearer: found {', '.join(result.failed_kinds)} (--fail-on)", err=True)
         raise typer.Exit(int(ExitCode.FOUND))
+    if result.diverged:
+        raise typer.Exit(int(ExitCode.DIVERGED))
     if result.damaged:
         raise typer.Exit(int(ExitCode.DAMAGED))
 

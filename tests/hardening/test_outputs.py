@@ -141,6 +141,30 @@ def test_calibrate_outputs(shearer: Invoke, healthy_log: Path, tmp_path: Path) -
     assert not (tmp_path / "x.toml").exists()
 
 
+def test_calibrate_refuses_an_unwritable_output_before_the_fit(
+        shearer: Invoke, healthy_log: Path, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import calibrate.procedure
+
+    def no_fit(*_: object, **__: object) -> None:
+        raise AssertionError("the fit ran before the output was checked")
+
+    monkeypatch.setattr(calibrate.procedure, "fit_log", no_fit)
+    r = shearer("calibrate", healthy_log, "-o", tmp_path / "missing" / "cal.toml", "-q",
+                code=2)
+    assert "does not exist" in error_line(r)
+    (tmp_path / "ro").mkdir()
+    (tmp_path / "ro").chmod(0o500)
+    try:
+        if os.access(tmp_path / "ro", os.W_OK):
+            return                                   # root ignores the mode
+        r = shearer("calibrate", healthy_log, "-o", tmp_path / "ro" / "cal.toml", "-q", code=2)
+        assert "cannot create a file" in error_line(r)
+        assert list((tmp_path / "ro").iterdir()) == []
+    finally:
+        (tmp_path / "ro").chmod(0o700)
+
+
 def test_report_inputs_and_outputs(shearer: Invoke, healthy_estimate: Path,
                                    tmp_path: Path) -> None:
     parquet = Path(f"{healthy_estimate}.parquet")

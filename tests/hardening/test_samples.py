@@ -231,3 +231,23 @@ def test_a_flapping_sensor_stays_cheap_and_fully_flagged() -> None:
         silent |= (steps >= d.start_ns) & (steps < d.end_ns)
     np.testing.assert_array_equal(mask == 4, silent)
     assert len(json.loads(audit.metadata()["dropouts"])) == 200
+
+
+def test_dropout_is_visible_in_a_report_of_the_log(shearer: Invoke, span: Span,
+                                                   tmp_path: Path) -> None:
+    # `shearer report LOG` runs the estimate itself: the dropout reaches the report's
+    # warnings and its JSON (estimate_quality), and the report still exits 0
+    def silence(s: Span) -> None:
+        for topic in s:
+            t = s[topic]["log_time_ns"]
+            select(s[topic], (t < T0_NS + 8 * S) | (t >= T0_NS + 11 * S))
+
+    log = write(tmp_path / "log.mcap", variant(span, silence))
+    r = shearer("report", log, "--out-dir", tmp_path / "rep", "-q")
+    assert r.exit_code == 0, r.output
+    doc = json.loads((tmp_path / "rep" / "report.json").read_text())
+    q = doc["estimate_quality"]
+    assert q["dropout_counts"] and q["prediction_only"], q
+    (gap,) = q["prediction_only"]
+    assert gap["start_s"] == pytest.approx(8.0, abs=0.1) and gap["duration_s"] >= 2.8
+    assert any("sensor dropouts" in w and "prediction only" in w for w in warnings(r))

@@ -263,3 +263,61 @@ def test_cli_damaged_log_exit_4(plain_estimate: Path, tmp_path: Path,
     assert r.exit_code == 4, r.output
     assert "damaged (chunk at byte 1234 lost (CRC))" in r.stderr
     assert (tmp_path / "d" / "report.json").exists()
+
+
+def _with_meta(src: Path, dst: Path, **meta: str) -> Path:
+    table = pq.read_table(src)
+    m = dict(table.schema.metadata or {})
+    m.update({k.encode(): v.encode() for k, v in meta.items()})
+    pq.write_table(table.replace_schema_metadata(m), dst)
+    return dst
+
+
+def test_cli_diverged_estimate_exit_5(plain_estimate: Path, tmp_path: Path,
+                                      no_figures: None) -> None:
+    # the estimate's metadata 'diverged' (shearer estimate exits 5 on it) reaches the
+    # report: a warning, the JSON, and exit 5 after the report is written
+    t0 = int(pq.read_table(plain_estimate, columns=["log_time_ns"]).column(0)[0].as_py())
+    div = [{"start_ns": t0 + 20_000_000_000, "end_ns": t0 + 80_000_000_000, "start_s": 20.0,
+            "duration_s": 60.0, "mean_nis_per_row": 7.5, "peak_nis_per_row": 12.0}]
+    est = _with_meta(plain_estimate, tmp_path / "div.parquet", diverged=json.dumps(div))
+    r = _cli(str(est), "--out-dir", str(tmp_path / "d"), "-q")
+    assert r.exit_code == 5, r.output
+    assert "estimator diverged from 20.0 s for 60 s" in r.stderr
+    doc = json.loads((tmp_path / "d" / "report.json").read_text())
+    assert doc["estimate_quality"]["diverged"] == div
+    assert any("diverged" in w for w in doc["warnings"])
+    html_page = (tmp_path / "d" / "report.html").read_text()
+    assert "estimator diverged from 20.0 s" in html_page
+    # a --fail-on gate that finds nothing still exits 5: the verdict is not to be trusted
+    r = _cli(str(est), "--out-dir", str(tmp_path / "d"), "-q", "--force",
+             "--fail-on", "pick_failure")
+    assert r.exit_code == 5, r.output
+
+
+def test_dropouts_are_visible_in_the_report(plain_estimate: Path, tmp_path: Path) -> None:
+    # a 3 s dropout of every sensor: prediction-only steps flagged in 'gap' and the
+    # channel spans in the metadata; the report lists them, warns and hatches the timeline
+    table = pq.read_table(plain_estimate)
+    t = table.column("log_time_ns").to_numpy()
+    gap = table.column("gap").to_numpy(zero_copy_only=False).copy()
+    t_a, t_b = int(t[0]) + 50_000_000_000, int(t[0]) + 53_000_000_000
+    gap[(t >= t_a) & (t <= t_b)] = True
+    col = table.schema.get_field_index("gap")
+    table = table.set_column(col, table.schema.field("gap"), pa.array(gap))
+    drop = [{"channel": "/imu/chassis", "start_ns": t_a, "end_ns": t_b, "start_s": 50.0,
+             "duration_s": 3.0}]
+    meta = dict(table.schema.metadata or {})
+    meta[b"dropouts"] = json.dumps(drop).encode()
+    meta[b"dropout_counts"] = json.dumps({"/imu/chassis": 1}).encode()
+    src = tmp_path / "gap.parquet"
+    pq.write_table(table.replace_schema_metadata(meta), src)
+    res = make_report(src, ReportOptions(out_dir=tmp_path / "r"))
+    q = res.document["estimate_quality"]
+    assert q["dropouts"] == drop
+    (span,) = q["prediction_only"]
+    assert span["start_s"] == pytest.approx(50.0, abs=0.05)
+    assert span["duration_s"] == pytest.approx(3.0, abs=0.05)
+    assert any("longest 3.0 s on /imu/chassis at 50.0 s" in w for w in res.warnings)
+    assert not res.diverged and res.damaged is None
+    assert (tmp_path / "r" / "figures" / "timeline.png").read_bytes().startswith(PNG)
