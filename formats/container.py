@@ -42,6 +42,10 @@ ZSTD_LEVEL = 1
 #: Chunks compressed or being written at once (bounds memory when the disk is slow).
 #: Compression runs on two threads, writing on one, in the order chunks were closed.
 MAX_PENDING = 4
+#: Log time one chunk may span [ns]. Each channel fills its own chunks; without a limit
+#: a 10 Hz channel's 1 MiB chunk would span 10-20 minutes, all of it lost when the file
+#: is cut before the chunk is written. 30 s costs ~1 % in size on a simulated shift.
+CHUNK_SPAN_NS = 30 * 1_000_000_000
 _U64_MAX = (1 << 64) - 1
 #: One zstd compression context per compressor thread.
 _local = threading.local()
@@ -80,6 +84,9 @@ class McapSink:
         :meth:`finish` or :meth:`abort` returns.
     chunk_size : int
         Uncompressed bytes after which a channel's chunk is closed.
+    chunk_span_ns : int
+        Log time a chunk may span: a slow channel's chunk is closed after it even when it
+        is small, so a log cut short (power loss) loses at most this much of any channel.
     compression : {"zstd", "none"}
         Chunk compression.
     profile : str
@@ -96,9 +103,11 @@ class McapSink:
         compression: Compression,
         profile: str,
         library: str,
+        chunk_span_ns: int = CHUNK_SPAN_NS,
     ) -> None:
         self._stream = stream
         self._chunk_size = chunk_size
+        self._chunk_span_ns = chunk_span_ns
         self._compression = compression
         self._stats = StatisticsRecord()
         self._schemas: list[bytes] = []
@@ -239,6 +248,10 @@ class McapSink:
     ) -> None:
         """Add one Message record to the channel's chunk."""
         chunk = self._open.get(channel_id)
+        if chunk is not None and chunk.count and (
+                log_time_ns - chunk.start_ns >= self._chunk_span_ns):
+            self._close_chunk(channel_id)
+            chunk = None
         if chunk is None:
             chunk = self._open[channel_id] = _OpenChunk()
         buf = chunk.buf
@@ -287,6 +300,13 @@ class McapSink:
             chunk = self._chunk(channel_id)
             room = (self._chunk_size - len(chunk.buf)) // itemsize
             j = min(n, i + max(room, 1))
+            start = chunk.start_ns if chunk.count else int(times[i])
+            late = np.flatnonzero(times[i:j] >= np.uint64(start + self._chunk_span_ns))
+            if late.size:
+                if late[0] == 0:          # the open chunk spans its time already
+                    self._close_chunk(channel_id)
+                    continue
+                j = i + int(late[0])
             chunk.take_singles()
             base = len(chunk.buf)
             chunk.buf += records[i * itemsize : j * itemsize].data

@@ -82,3 +82,33 @@ def test_recover_errors(make_log: Any, tmp_path: Path) -> None:
     with pytest.raises(NotMcapError):
         recover(tmp_path / "c.mcap", tmp_path / "d.mcap")
     assert not (tmp_path / "d.mcap").exists()
+
+
+def test_a_cut_log_loses_at_most_a_chunk_span_of_a_slow_channel(tmp_path: Path) -> None:
+    # Channels fill their own chunks. A 1 Hz channel's chunk would take hours to fill
+    # 1 MiB; the writer closes it after CHUNK_SPAN_NS of log time, so a log cut short
+    # (power loss) keeps every channel up to about the same time.
+    import numpy as np
+
+    from formats import LogWriter
+    from formats.container import CHUNK_SPAN_NS
+
+    t0, minutes = 1_700_000_000 * 10**9, 10
+    path = tmp_path / "long.mcap"
+    with LogWriter(path) as w:
+        imu = w.add_channel("/imu", "sensor_msgs/msg/Imu", frame_id="imu")
+        cut = w.add_channel("/cutter", "shearer_msgs/msg/Cutter", frame_id="cutter")
+        for block in range(minutes * 6):               # 10 s blocks, as the simulator writes
+            a = t0 + block * 10 * 10**9
+            t_fast = a + np.arange(2000, dtype=np.int64) * 5_000_000     # 200 Hz
+            w.write_columns(imu, t_fast, {"angular_velocity.z": np.ones(2000)})
+            t_slow = a + np.arange(10, dtype=np.int64) * 10**9            # 1 Hz
+            w.write_columns(cut, t_slow, {"angle_left_rad": np.ones(10)})
+    data = path.read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: int(0.6 * len(data))])
+    recover(tmp_path / "cut.mcap", tmp_path / "fixed.mcap")
+    fixed = LogReader(tmp_path / "fixed.mcap")
+    last = {topic: max(t for tp, t, _ in fixed.messages() if tp == topic)
+            for topic in ("/imu", "/cutter")}
+    assert last["/imu"] - t0 > 0.5 * minutes * 60e9          # most of the fast channel kept
+    assert last["/imu"] - last["/cutter"] <= CHUNK_SPAN_NS + 10 * 10**9
