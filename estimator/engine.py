@@ -74,7 +74,10 @@ class Engine:
         self.d = np.concatenate([np.full(N_STATE, VELOCITY_SCALE), np.full(self.n_f, FORCE_SCALE)])
         step = np.array(noise.step_density) ** 2
         harm = np.array(noise.harmonic_density) ** 2
-        self.q_f = np.where(self.kind_of == 0, step[self.force_of], harm[self.force_of])
+        rolloff = np.minimum(1.0, 2.0 / np.maximum(self.order_of, 1)) ** (
+            2.0 * noise.harmonic_rolloff)
+        self.q_f = np.where(self.kind_of == 0, step[self.force_of],
+                            harm[self.force_of] * rolloff)
         # Plant process noise: the known inputs are measured with noise (0.5-1 % of full
         # scale, sampled at their rate), which enters as process noise through G; plus a
         # small density for the paper model's omissions.

@@ -23,7 +23,11 @@ class EkfNoise:
     ----------
     step_density : per force, random-walk density of the step state [N/sqrt(s)] (N m for
         torques). :math:`q = \sigma^2` per second.
-    harmonic_density : per force, random-walk density of each Fourier coefficient.
+    harmonic_density : per force, random-walk density of each Fourier coefficient of
+        the lacing's base drum order 2 (and of order 1).
+    harmonic_rolloff : the coefficient of drum order ``k > 2`` walks with density
+        ``harmonic_density * (2 / k) ** harmonic_rolloff``: the drum orders' amplitudes,
+        and so their drift, fall with the order (about as 1/k in the simulated forces).
     plant_accel_density : density of unmodelled generalised accelerations
         [m/s^2/sqrt(Hz) for translation, rad/s^2/sqrt(Hz) for rotation], covering the
         paper model's omissions (the haulage masses' velocity terms).
@@ -40,6 +44,7 @@ class EkfNoise:
 
     step_density: tuple[float, ...]
     harmonic_density: tuple[float, ...]
+    harmonic_rolloff: float = 0.0
     force_residual: tuple[float, ...] = (4e3, 4e3, 1.5e3, 1.5e3, 1.5e3, 1.5e3, 1.5e3, 1.5e3)
     plant_accel_density: float = 1e-3
     residual_time: float = 0.005
@@ -53,6 +58,8 @@ class EkfNoise:
                 raise ValueError(f"EkfNoise.{name} needs {len(FORCE_NAMES)} positive values")
         if len(self.force_residual) != len(FORCE_NAMES) or min(self.force_residual) < 0:
             raise ValueError(f"EkfNoise.force_residual needs {len(FORCE_NAMES)} values >= 0")
+        if not (0.0 <= self.harmonic_rolloff <= 4.0):
+            raise ValueError("EkfNoise.harmonic_rolloff must lie in [0, 4]")
         if self.max_gated < 0:
             raise ValueError("EkfNoise.max_gated must be >= 0")
         if not 0 < self.gate_probability < 0.5:
@@ -72,10 +79,26 @@ TUNING: dict[str, EkfNoise] = {
     # the steps alone must follow the drum harmonics (40 % ripple at 9.3 rad/s and up)
     "step": EkfNoise(step_density=(1e5,) * 8, harmonic_density=(1e2,) * 8),
     "offset-sine": EkfNoise(step_density=(3e4,) * 8, harmonic_density=(3e3,) * 8),
-    "harmonic7": EkfNoise(step_density=(1e4,) * 8, harmonic_density=(1e2,) * 8),
-    # step-only normal forces must follow the skids' share of the drum ripple
-    "harmonic7-step-normal": EkfNoise(step_density=(1e5, 1e5) + (1e4,) * 6,
-                                      harmonic_density=(1e2,) * 8),
+    # plain-coal seed 1, smoother worst / mean RMSE (benchmarks/tune_noise.py):
+    # - steps of the cutting loads 5e2-1e5 x harmonics 1e1-3e3: 1.13 / 0.67 % at
+    #   2e3 x 1e2 (the earlier 1e4 x 1e2: 1.70 / 0.96 %). Faster steps chase the
+    #   chip-by-chip scatter the strains cannot resolve; slower ones lag the drift.
+    # - force_residual x0.25-x0.5 of the default (which was 2-5x the simulated forces'
+    #   scatter beyond the 7th harmonic), residual_time 0.005-0.05 s, plant 1e-3-1e-2:
+    #   1.05 / 0.62 % at x0.5, 0.02 s, 3e-3 (the x0.25 row: 1.08 / 0.65 %).
+    # - harmonic roll-off 0.5-2 with harmonics 5e1-4e2: 0.98-1.16 %; 1.00 / 0.59 % at
+    #   1 with 2e2 (0.99 % at 1 with 1e2, 0.98 % at 1.5: a plateau).
+    "harmonic7": EkfNoise(step_density=(1e4, 1e4) + (2e3,) * 6,
+                          harmonic_density=(2e2,) * 8, harmonic_rolloff=1.0,
+                          force_residual=(2e3, 2e3) + (7.5e2,) * 6, residual_time=0.02,
+                          plant_accel_density=3e-3),
+    # step-only normal forces must follow the skids' share of the drum ripple (normal
+    # steps 3e4-3e5 all give worst 1.13 %, mean 0.77-0.78 % with cutting steps 2e3 and
+    # the earlier residual and harmonics)
+    "harmonic7-step-normal": EkfNoise(step_density=(1e5, 1e5) + (2e3,) * 6,
+                                      harmonic_density=(2e2,) * 8, harmonic_rolloff=1.0,
+                                      force_residual=(2e3, 2e3) + (7.5e2,) * 6,
+                                      residual_time=0.02, plant_accel_density=3e-3),
     "harmonic7-odd": EkfNoise(step_density=(1e5, 1e5) + (1e4,) * 6,
                               harmonic_density=(1e2,) * 8),
 }
