@@ -6,8 +6,12 @@ Only for logs that carry it (``shearer.truth`` metadata, key ``events``; see
 - out-of-seam: a true episode is found when a detection of the same drum overlaps it in
   time (:data:`OVERLAP_TOLERANCE_S` either side); a detection is correct when it
   overlaps a true episode of its drum. Face errors compare the start (end) of the true
-  episode with that of the detection overlapping it most. The acceptance subset holds
-  the episodes at least :data:`ACCEPT_LENGTH_M` long and :data:`ACCEPT_DEPTH_M` deep.
+  episode with the earliest start (latest end) of the detections overlapping it: the
+  report ends an episode at a pause of the cutting, the truth does not (the drum stays
+  in the rock while the machine stands), so one true episode may be reported in
+  pieces. The contact is that of the detection overlapping it most. The acceptance
+  subset holds the episodes at least :data:`ACCEPT_LENGTH_M` long and
+  :data:`ACCEPT_DEPTH_M` deep.
 - pick failure: one detection per lost pick, in time order: a detection of a drum is
   matched to the latest unmatched loss of that drum that started before it was
   detected (within :data:`PICK_TOLERANCE_S`) and at most :data:`PICK_MAX_WAIT_S` before.
@@ -146,17 +150,22 @@ def _score_seam(det: list[ReportEvent], truth: list[dict[str, Any]], offset_m: f
         return min(a[1], b[1]) + tol - max(a[0], b[0])
 
     found: list[int | None] = []
+    pieces: list[list[int]] = []
     for t in truth:
         iv = _interval(t, end_ns)
         best: int | None = None
         best_ov = 0
+        hits: list[int] = []
         for i, e in enumerate(det):
             if e.drum != t.get("drum"):
                 continue
             ov = overlap(iv, d_iv[i])
+            if ov > 0:
+                hits.append(i)
             if ov > best_ov:
                 best, best_ov = i, ov
         found.append(best)
+        pieces.append(hits)
     correct = [any(det[i].drum == t.get("drum") and overlap(_interval(t, end_ns), d_iv[i]) > 0
                    for t in truth) for i in range(len(det))]
 
@@ -169,19 +178,23 @@ def _score_seam(det: list[ReportEvent], truth: list[dict[str, Any]], offset_m: f
     end_err: list[float] = []
     contact_ok = 0
     matches: list[dict[str, Any]] = []
-    for t, hit in zip(truth, found, strict=True):
+    for t, hit, hits in zip(truth, found, pieces, strict=True):
         if hit is None:
             continue
         e = det[hit]
-        start_err.append(abs(e.face_start_m + offset_m - float(t["face_start_m"])))
+        first = min(hits, key=lambda i: d_iv[i][0])
+        last = max(hits, key=lambda i: d_iv[i][1])
+        start_err.append(abs(det[first].face_start_m + offset_m - float(t["face_start_m"])))
         end_e = None
-        if t.get("face_end_m") is not None and e.face_end_m is not None:
-            end_e = abs(e.face_end_m + offset_m - float(t["face_end_m"]))
+        face_end = det[last].face_end_m
+        if t.get("face_end_m") is not None and face_end is not None:
+            end_e = abs(face_end + offset_m - float(t["face_end_m"]))
             end_err.append(end_e)
         if e.extra.get("contact") == t.get("contact"):
             contact_ok += 1
         matches.append({"drum": e.drum, "true_start_time_ns": int(t["start_time_ns"]),
                         "depth_m": t.get("depth_m"), "eligible": eligible(t),
+                        "detections": len(hits),
                         "face_start_error_m": round(start_err[-1], 3),
                         "face_end_error_m": None if end_e is None else round(end_e, 3),
                         "contact_correct": e.extra.get("contact") == t.get("contact")})

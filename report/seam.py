@@ -212,6 +212,7 @@ def detect_out_of_seam(
                       or (t_i - ds.last_t) * 1e-9 > st.max_gap_s):
             episodes.append(ds.close(drum, revs[drum], False, score, dxs, dys, rhos, dls, st))
         if ds.last_t and (t_i - ds.last_t) * 1e-9 > st.max_gap_s:
+            ds.rising_from = None                   # nothing starts before a pause
             ds.recent.clear()
             ds.slow_dev.clear()
             ds.slow_rev.clear()
@@ -328,6 +329,9 @@ class _DrumState:
               dl: dict[str, NDArray[np.float64]], st: SeamSettings) -> SeamEpisode:
         self.on = False
         self.below = 0
+        # the next episode starts where its own score rises, never at this one's start
+        # (a pause, a new pass or max_episode_revs closed it while the score stayed up)
+        self.rising_from = None
         return _make(drum, r, self.start, self.last_hi, open_end, score[drum], dx[drum],
                      dy[drum], rho[drum], dl[drum], st)
 

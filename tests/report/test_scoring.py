@@ -82,3 +82,18 @@ def test_face_offset_from_the_truth_events() -> None:
                                                               "roof", 0.1)]
     assert face_offset(truth, t, face) == pytest.approx(105.0)
     assert face_offset([], t, face) == 0.0
+
+
+def test_seam_episode_reported_in_pieces_is_scored_from_its_first_to_its_last() -> None:
+    # The machine stood from 120 s to 400 s inside one true episode (the truth goes on,
+    # the report ends an episode at a pause): two detections, both correct; the start
+    # is the first one's, the end the second one's.
+    truth = [_truth_seam("right", 100, 460, 110.0, 116.0, "floor", 0.3)]
+    det = [_seam("right", 101, 118, 10.1, 11.9, "floor"),
+           _seam("right", 401, 459, 12.2, 15.9, "floor")]
+    sc = score(det, truth, offset_m=100.0, end_ns=T0 + 1000 * S, cutting_times={})["out_of_seam"]
+    assert (sc["true"], sc["detected"], sc["found"]) == (1, 2, 1)
+    assert sc["precision"] == 1.0
+    assert sc["face_start_error_m"]["max"] == pytest.approx(0.1, abs=1e-6)
+    assert sc["face_end_error_m"]["max"] == pytest.approx(0.1, abs=1e-6)
+    assert sc["matches"][0]["detections"] == 2

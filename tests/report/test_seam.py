@@ -98,3 +98,25 @@ def test_stricter_threshold_misses_a_shallow_episode() -> None:
     assert len(detect_out_of_seam({"right": r}, {"right": ro}, feats)[0]) == 1
     strict = SeamSettings(on_score=40.0)
     assert detect_out_of_seam({"right": r}, {"right": ro}, feats, settings=strict)[0] == []
+
+
+def test_episode_resumed_after_a_stop_starts_after_it() -> None:
+    # Rock from revolution 300 to 800; the machine stops in it (drums turning, no
+    # cutting) from 340 to 760, longer than max_episode_revs. The stop ends the episode;
+    # the one after the stop starts after it (it once reused the first one's start, so
+    # three overlapping episodes shared it and the cap of max_episode_revs, counted from
+    # that start, restarted the baseline inside the rock, which then went unreported).
+    rng = np.random.default_rng(25)
+    n = 1200
+    r, ro = _drum("right", n, True)
+    f = _features(rng, n, True, [(300, 800, "roof", 0.2)])
+    stop = slice(340, 761)
+    ro.even_speed[stop] = False
+    f.x[stop] = np.nan
+    f.y[stop] = np.nan
+    found, _ = detect_out_of_seam({"right": r}, {"right": ro}, {"right": f})
+    got = [(e.first_rev, e.last_rev) for e in found]
+    assert len(got) == 2, got
+    (a0, b0), (a1, b1) = got
+    assert abs(a0 - 300) <= 2 and b0 == 339
+    assert a1 == 761 and abs(b1 - 799) <= 3
