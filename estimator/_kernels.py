@@ -122,6 +122,74 @@ def compact_rows(theta: np.ndarray, omega: np.ndarray, tau: float, force_of: np.
 
 
 @_jit
+def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: int,
+                  force_of: np.ndarray, order_of: np.ndarray, kind_of: np.ndarray,
+                  drum_of: np.ndarray, hbar: np.ndarray, jbar: np.ndarray) -> float:
+    """:func:`compact_rows` averaged over the samples at offsets ``taus[:n_s]``.
+
+    Fills ``hbar`` (the basis, averaged) and ``jbar`` (its integral from the step time,
+    averaged); returns the mean offset. The harmonics are averaged per drum and order
+    first (two trigonometric calls per drum and sample, the rest by the angle-addition
+    recurrence), then spread over the states once: one pass over the states instead of
+    one per sample.
+    """
+    kmax = 0
+    for s in range(order_of.shape[0]):
+        kmax = max(kmax, order_of[s])
+    c0 = np.empty((2, kmax + 1))
+    s0 = np.empty((2, kmax + 1))
+    ch = np.zeros((2, kmax + 1))      # mean cos(k theta(tau_i)), mean sin
+    sh = np.zeros((2, kmax + 1))
+    cj = np.zeros((2, kmax + 1))      # mean of the integrals, small-angle cases summed
+    sj = np.zeros((2, kmax + 1))      # apart from the closed forms below
+    tbar = 0.0
+    for i in range(n_s):
+        tbar += taus[i]
+    tbar /= n_s
+    for d in range(2):
+        ca0, sa0 = np.cos(theta[d]), np.sin(theta[d])
+        c0[d, 0], s0[d, 0] = 1.0, 0.0
+        for k in range(1, kmax + 1):
+            c0[d, k] = c0[d, k - 1] * ca0 - s0[d, k - 1] * sa0
+            s0[d, k] = s0[d, k - 1] * ca0 + c0[d, k - 1] * sa0
+        for i in range(n_s):
+            tau = taus[i]
+            a1 = theta[d] + omega[d] * tau
+            ca1, sa1 = np.cos(a1), np.sin(a1)
+            c1, s1 = 1.0, 0.0
+            for k in range(1, kmax + 1):
+                c1, s1 = c1 * ca1 - s1 * sa1, s1 * ca1 + c1 * sa1
+                ch[d, k] += c1
+                sh[d, k] += s1
+                w = k * omega[d]
+                if abs(w * tau) < 1e-6:
+                    cj[d, k] += 0.5 * tau * (c0[d, k] + c1)
+                    sj[d, k] += 0.5 * tau * (s0[d, k] + s1)
+                else:
+                    cj[d, k] += (s1 - s0[d, k]) / w
+                    sj[d, k] += -(c1 - c0[d, k]) / w
+        for k in range(1, kmax + 1):
+            ch[d, k] /= n_s
+            sh[d, k] /= n_s
+            cj[d, k] /= n_s
+            sj[d, k] /= n_s
+    for s in range(force_of.shape[0]):
+        d = drum_of[force_of[s]]
+        k = order_of[s]
+        kind = kind_of[s]
+        if kind == 0:
+            hbar[s] = 1.0
+            jbar[s] = tbar
+        elif kind == 1:
+            hbar[s] = ch[d, k]
+            jbar[s] = cj[d, k]
+        else:
+            hbar[s] = sh[d, k]
+            jbar[s] = sj[d, k]
+    return tbar
+
+
+@_jit
 def forces_from_state(x_f: np.ndarray, hf: np.ndarray, force_of: np.ndarray) -> np.ndarray:
     y = np.zeros(8)
     for s in range(x_f.shape[0]):
@@ -185,11 +253,14 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
                pv: np.ndarray, force_of: np.ndarray, order_of: np.ndarray,
                kind_of: np.ndarray, drum_of: np.ndarray, q_f: np.ndarray,
                Qc_p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                          np.ndarray]:
+                                          np.ndarray, np.ndarray, np.ndarray]:
     r"""Discretised augmented model over one step (physical units).
 
-    Returns ``(x_p_next, Phi_pp, Phi_pf, Q_pp, Q_pf)``; :math:`\Phi_{ff} = I` and
-    :math:`Q_{ff} = \mathrm{diag}(q_f)\,dt` are implicit.
+    Returns ``(x_p_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf)``; :math:`\Phi_{ff} = I`
+    and :math:`Q_{ff} = \mathrm{diag}(q_f)\,dt` are implicit. ``Bt`` (7, 8) and ``jf``
+    (n_f) factor the force columns: :math:`\Phi_{pf}[i, s] = B_t[i, j(s)]\,J_s(dt)` with
+    :math:`B_t = (I + A\,dt/2) B`, ``j(s)`` the force of state ``s``
+    (:func:`predict` uses it).
 
     Van Loan's integrals for this structure, with :math:`B_f(s) = B H_f(s)`:
     :math:`Q_{ff} = q_f dt`, :math:`Q_{pf} \approx B_f(dt/2) q_f dt^2/2`,
@@ -213,6 +284,7 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
     Adt = A * dt
     Phi_pp = np.eye(N_P) + Adt + 0.5 * small_mm(Adt, Adt)
     Phi_pf = Jf + 0.5 * small_mm(Adt, Jf)
+    Bt = B + 0.5 * small_mm(Adt, B)
     x_next = x_p + dt * f0 + 0.5 * dt * (small_mm(Adt, f0.reshape(N_P, 1))[:, 0])
     for i in range(N_P):
         acc = 0.0
@@ -221,21 +293,26 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
         x_next[i] += acc
     Q_pf = Bf * (q_f * (0.5 * dt * dt))
     Q_pp = Qc_p * dt + small_mm(Bf * q_f, Bf.T.copy()) * (dt ** 3 / 3.0)
-    return x_next, Phi_pp, Phi_pf, Q_pp, Q_pf
+    return x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf
 
 
 @_jit
 def predict(xs: np.ndarray, P: np.ndarray, d: np.ndarray, x_next: np.ndarray,
             Phi_pp: np.ndarray, Phi_pf: np.ndarray, Q_pp: np.ndarray, Q_pf: np.ndarray,
-            q_f: np.ndarray, dt: float) -> np.ndarray:
+            q_f: np.ndarray, dt: float, Bt: np.ndarray, jf: np.ndarray,
+            force_of: np.ndarray) -> np.ndarray:
     r"""Structured covariance prediction :math:`P \leftarrow \Phi P \Phi^T + Q` in scaled
     coordinates, in place on the full ``P`` (n, n).
 
     With :math:`\Phi = [[\Phi_{pp}, \Phi_{pf}], [0, I]]` only the 7 plant rows and
-    columns change: rows :math:`\leftarrow \Phi_{top} P`, then columns
-    :math:`\leftarrow P \Phi_{top}^T` (two :math:`7 n^2` products instead of
-    :math:`2 n^3`). Returns the scaled top rows :math:`\Phi_{top}` (7, n) for the
-    smoother.
+    columns change. The new plant rows are :math:`R = \Phi_{top} P` and, ``P`` being
+    symmetric, the new plant columns below the plant block are :math:`R_{:, f}^T`; only
+    the 7 x 7 block needs :math:`R\,\Phi_{top}^T`. :math:`\Phi_{pf} = B_t J` (each
+    force's states share a column of ``Bt``: :func:`transition`), so
+    :math:`\Phi_{pf} P_{f:} = B_t (J P_{f:})` with :math:`J P_{f:}` an (8, n) sum over
+    each force's states: about :math:`(n_f + 7 \cdot 15) n` multiply-adds instead of
+    the :math:`14 n^2` of two dense products. Returns the scaled top rows
+    :math:`\Phi_{top}` (7, n) for the smoother.
     """
     n = P.shape[0]
     n_f = n - N_P
@@ -247,16 +324,40 @@ def predict(xs: np.ndarray, P: np.ndarray, d: np.ndarray, x_next: np.ndarray,
             top[i, j] = Phi_pp[i, j] * dp[j] / dp[i]
         for j in range(n_f):
             top[i, N_P + j] = Phi_pf[i, j] * df[j] / dp[i]
-    rows = top @ P                      # (7, n)
-    P[:N_P, :] = rows
-    cols = P @ top.T.copy()             # (n, 7)
-    P[:, :N_P] = cols
+    # JP[j, :] = sum over the states s of force j of jf[s] df[s] P[7 + s, :]
+    JP = np.zeros((8, n))
+    for s in range(n_f):
+        g = jf[s] * df[s]
+        j = force_of[s]
+        row = P[N_P + s]
+        for c in range(n):
+            JP[j, c] += g * row[c]
+    rows = np.zeros((N_P, n))
+    for i in range(N_P):
+        for t in range(N_P):
+            a = top[i, t]
+            row = P[t]
+            for c in range(n):
+                rows[i, c] += a * row[c]
+        for j in range(8):
+            b = Bt[i, j] / dp[i]
+            if b != 0.0:
+                for c in range(n):
+                    rows[i, c] += b * JP[j, c]
+    # the plant block: rows @ top.T (7 x 7), symmetrised, plus Q
+    pp = np.zeros((N_P, N_P))
     for i in range(N_P):
         for j in range(N_P):
-            P[i, j] = 0.5 * (cols[i, j] + cols[j, i]) + Q_pp[i, j] / (dp[i] * dp[j])
+            acc = 0.0
+            for c in range(n):
+                acc += rows[i, c] * top[j, c]
+            pp[i, j] = acc
+    for i in range(N_P):
+        for j in range(N_P):
+            P[i, j] = 0.5 * (pp[i, j] + pp[j, i]) + Q_pp[i, j] / (dp[i] * dp[j])
     for i in range(N_P):
         for j in range(n_f):
-            v = P[i, N_P + j] + Q_pf[i, j] / (dp[i] * df[j])
+            v = rows[i, N_P + j] + Q_pf[i, j] / (dp[i] * df[j])
             P[i, N_P + j] = v
             P[N_P + j, i] = v
     for s in range(n_f):
@@ -354,19 +455,10 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f:
     force-equivalent of Eq. (24) divided by the gain ``K_eps``.
     """
     n_f = x_f.shape[0]
-    hbar = np.zeros(n_f)
-    jbar = np.zeros(n_f)
-    hf = np.empty(n_f)
-    jf = np.empty(n_f)
-    tbar = 0.0
-    for i in range(n_s):
-        compact_rows(theta, omega, taus[i], force_of, order_of, kind_of, drum_of, hf, jf)
-        hbar += hf
-        jbar += jf
-        tbar += taus[i]
-    hbar /= n_s
-    jbar /= n_s
-    tbar /= n_s
+    hbar = np.empty(n_f)
+    jbar = np.empty(n_f)
+    tbar = averaged_rows(theta, omega, taus, n_s, force_of, order_of, kind_of, drum_of,
+                         hbar, jbar)
     u = u_k + tbar * u_rate          # known inputs at the samples' mean time
     # force-free accelerations at u (linear in u): f0(u_k) + tbar G u_rate
     f0 = f0_k.copy()
@@ -474,10 +566,11 @@ def run_filter(
         if not (first and k == k0):
             x_p = xs[:N_P] * d[:N_P]
             x_f = xs[N_P:] * d[N_P:]
-            x_next, Phi_pp, Phi_pf, Q_pp, Q_pf = transition(
+            x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf_t = transition(
                 x_p, x_f, theta_p[k - 1], s_f[k - 1], u_mid[k - 1], drum_theta[k - 1],
                 drum_omega[k - 1], dt, pv, force_of, order_of, kind_of, drum_of, q_f, Qc_p)
-            top = predict(xs, P, d, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, q_f, dt)
+            top = predict(xs, P, d, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, q_f, dt, Bt, jf_t,
+                          force_of)
         if store:
             j = k - k0
             st_x[j] = xs

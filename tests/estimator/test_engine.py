@@ -120,3 +120,31 @@ def test_problem_assigns_samples_to_nearest_step_and_drops_nan(  # type: ignore[
     assert prob.dropped_nan == {"/strain": 3}
     assert np.abs(prob.obs_tau).max() <= 0.5 * grid.dt + 1e-12
     assert np.isfinite(prob.obs_z).all()
+
+
+def test_averaged_rows_are_the_mean_of_the_samples_rows() -> None:
+    # The per-channel row averages the basis and its integral over the samples' times;
+    # the fast path (harmonics averaged per drum and order) must equal the direct mean of
+    # basis() and basis_integral() per sample and state (rel. 1e-12), including the
+    # small-angle branch (tau = 0, drum at rest).
+    from estimator import _kernels as K
+    from model.shaping import FORCE_DRUM, get_design
+
+    force_of, order_of, kind_of, _ = get_design("harmonic7-odd").layout()
+    drum_of = np.array(FORCE_DRUM, dtype=np.int64)
+    rng = np.random.default_rng(5)
+    for omega in (np.array([4.65, 4.4]), np.array([0.0, 4.65])):
+        theta = rng.uniform(-np.pi, np.pi, 2)
+        taus = np.concatenate([[0.0], rng.uniform(-0.01, 0.01, 4)])
+        hbar = np.empty(force_of.size)
+        jbar = np.empty(force_of.size)
+        tbar = K.averaged_rows(theta, omega, taus, taus.size, force_of, order_of, kind_of,
+                               drum_of, hbar, jbar)
+        assert tbar == pytest.approx(taus.mean(), rel=1e-12, abs=1e-15)
+        for s in range(force_of.size):
+            d = drum_of[force_of[s]]
+            h = [K.basis(theta[d] + omega[d] * t, order_of[s], kind_of[s]) for t in taus]
+            j = [K.basis_integral(theta[d], omega[d], t, order_of[s], kind_of[s])
+                 for t in taus]
+            assert hbar[s] == pytest.approx(np.mean(h), rel=1e-12, abs=1e-14)
+            assert jbar[s] == pytest.approx(np.mean(j), rel=1e-9, abs=1e-14)
