@@ -78,7 +78,10 @@ DEFAULT_TUNING = EkfNoise(
 TUNING: dict[str, EkfNoise] = {
     # the steps alone must follow the drum harmonics (40 % ripple at 9.3 rad/s and up)
     "step": EkfNoise(step_density=(1e5,) * 8, harmonic_density=(1e2,) * 8),
-    "offset-sine": EkfNoise(step_density=(3e4,) * 8, harmonic_density=(3e3,) * 8),
+    # seed 1, grid steps 1e4-1e5 x sine 1e3-1e4 x residual x0.5-1: 1e4 x 1e4 gives the
+    # smoother's worst 1.91 % (3e4 x 3e3: 2.40 %) with the smoother below the filter by at
+    # least 0.09 % on every force (3e4 x 3e3: 0.003 %)
+    "offset-sine": EkfNoise(step_density=(1e4,) * 8, harmonic_density=(1e4,) * 8),
     # plain-coal seed 1, smoother worst / mean RMSE (benchmarks/tune_noise.py):
     # - steps of the cutting loads 5e2-1e5 x harmonics 1e1-3e3: 1.13 / 0.67 % at
     #   2e3 x 1e2 (the earlier 1e4 x 1e2: 1.70 / 0.96 %). Faster steps chase the

@@ -11,7 +11,10 @@ What is asserted, with its tolerance:
   reaches 0.104 % on F_yl in every design alike, a model mismatch, not the tuning: its
   slow run allows 0.12 %);
 - internal model principle: RMSE step >= offset-sine >= harmonic7 for the six cutting
-  loads (filter), and smoother below filter for the two harmonic-7 designs, every force;
+  loads, filter and smoother;
+- the smoother below the filter for every force in every design that carries sinusoids
+  (the step design's random walks follow the drum harmonics almost as fast as they are
+  measured, so its smoother gains little: on seed 3 it loses 0.01-0.03 % on F_xr, F_yr);
 - the harmonic-7 designs' worst smoother RMSE within 1.5 % (the issue asks 1.25 %: met
   on seeds 1, 2 and 12, not on 3, 11 and 13, where F_yl, the trailing drum's vertical
   force, reaches 1.27-1.46 %; its non-periodic content, which no shaping filter holds,
@@ -46,11 +49,14 @@ def _check(t: dict[tuple[str, str], dict], bias_limit: float, worst_limit: float
         named = dict(zip(FORCE_NAMES, row["mean"].round(3), strict=True))
         assert np.abs(row["mean"]).max() <= bias_limit, (design, variant, named)
     r = {k: v["rmse"] for k, v in t.items()}
-    step, sine, h7 = (r[(d, "filter")][CUTTING] for d in DESIGNS[:3])
-    assert (step >= sine).all() and (sine >= h7).all(), (step, sine, h7)
-    for design in ("harmonic7", "harmonic7-step-normal"):
+    for variant in ("filter", "smoother"):
+        step, sine, h7 = (r[(d, variant)][CUTTING] for d in DESIGNS[:3])
+        assert (step >= sine).all() and (sine >= h7).all(), (variant, step, sine, h7)
+    for design in DESIGNS[1:]:
         f, s = r[(design, "filter")], r[(design, "smoother")]
         assert (s < f).all(), (design, dict(zip(FORCE_NAMES, (s - f).round(3), strict=True)))
+    for design in DESIGNS[2:]:
+        s = r[(design, "smoother")]
         assert s.max() <= worst_limit, (design, dict(zip(FORCE_NAMES, s.round(2), strict=True)))
 
 
