@@ -77,48 +77,12 @@ def compact_rows(theta: np.ndarray, omega: np.ndarray, tau: float, force_of: np.
                  hf: np.ndarray, jf: np.ndarray) -> None:
     """Fill ``hf`` (basis at ``t + tau``) and ``jf`` (its integral from ``t`` to ``t + tau``).
 
-    ``theta``, ``omega``: drum angles and speeds at the step time (left, right). The
-    harmonics of each drum come from two trigonometric calls by the angle-addition
-    recurrence (the basis of every state is one of them).
+    ``theta``, ``omega``: drum angles and speeds at the step time (left, right). One
+    sample of :func:`averaged_rows`.
     """
-    kmax = 0
-    for s in range(order_of.shape[0]):
-        kmax = max(kmax, order_of[s])
-    c0 = np.empty((2, kmax + 1))
-    s0 = np.empty((2, kmax + 1))
-    c1 = np.empty((2, kmax + 1))
-    s1 = np.empty((2, kmax + 1))
-    for d in range(2):
-        a0 = theta[d]
-        a1 = theta[d] + omega[d] * tau
-        ca0, sa0, ca1, sa1 = np.cos(a0), np.sin(a0), np.cos(a1), np.sin(a1)
-        c0[d, 0], s0[d, 0], c1[d, 0], s1[d, 0] = 1.0, 0.0, 1.0, 0.0
-        for k in range(1, kmax + 1):
-            c0[d, k] = c0[d, k - 1] * ca0 - s0[d, k - 1] * sa0
-            s0[d, k] = s0[d, k - 1] * ca0 + c0[d, k - 1] * sa0
-            c1[d, k] = c1[d, k - 1] * ca1 - s1[d, k - 1] * sa1
-            s1[d, k] = s1[d, k - 1] * ca1 + c1[d, k - 1] * sa1
-    for s in range(force_of.shape[0]):
-        d = drum_of[force_of[s]]
-        k = order_of[s]
-        kind = kind_of[s]
-        if kind == 0:
-            hf[s] = 1.0
-            jf[s] = tau
-            continue
-        w = k * omega[d]
-        if kind == 1:
-            hf[s] = c1[d, k]
-            if abs(w * tau) < 1e-6:
-                jf[s] = 0.5 * tau * (c0[d, k] + c1[d, k])
-            else:
-                jf[s] = (s1[d, k] - s0[d, k]) / w
-        else:
-            hf[s] = s1[d, k]
-            if abs(w * tau) < 1e-6:
-                jf[s] = 0.5 * tau * (s0[d, k] + s1[d, k])
-            else:
-                jf[s] = -(c1[d, k] - c0[d, k]) / w
+    taus = np.empty(1)
+    taus[0] = tau
+    averaged_rows(theta, omega, taus, 1, force_of, order_of, kind_of, drum_of, hf, jf)
 
 
 @_jit
