@@ -11,6 +11,7 @@ Usage (from the repository root, virtualenv active)::
 
     nice -n 5 python benchmarks/report_acceptance.py [--work-dir /tmp/shearer-acceptance]
         [--only shift12,demo21] [--resume] [--report-only] [--timing]
+        [--demo-seeds 1,2,3 --plain-seeds 1,2,3 --shift-seeds 1,2,3,11]
 
 ``--resume`` reuses the per-log scores already in the work directory (each log's score is
 saved there as soon as it is done: ``NAME.score.json``); the logs, estimates and reports
@@ -63,11 +64,18 @@ class Case:
         return f"{self.scenario}{self.seed}"
 
 
-def cases() -> list[Case]:
-    out = [Case("demo", s, None, False) for s in DEMO_SEEDS]
-    out += [Case("plain-coal", s, None, False) for s in PLAIN_SEEDS]
-    out += [Case("shift", s, SHIFT_SLICE_S, True) for s in SHIFT_SEEDS]
+def cases(demo: tuple[int, ...] = DEMO_SEEDS, plain: tuple[int, ...] = PLAIN_SEEDS,
+          shift: tuple[int, ...] = SHIFT_SEEDS) -> list[Case]:
+    out = [Case("demo", s, None, False) for s in demo]
+    out += [Case("plain-coal", s, None, False) for s in plain]
+    out += [Case("shift", s, SHIFT_SLICE_S, True) for s in shift]
     return out
+
+
+def _seeds(text: str | None, default: tuple[int, ...]) -> tuple[int, ...]:
+    if text is None:
+        return default
+    return tuple(int(s) for s in text.split(",") if s.strip())
 
 
 def _many_picks_params(work: Path) -> Any:
@@ -239,8 +247,8 @@ def verdict(tot: dict[str, Any], plain: list[dict[str, Any]]) -> list[tuple[str,
          f"max {_f(_mx(errs))} m (start max {_f(_mx(tot['start_err_elig']))}, end max "
          f"{_f(_mx(tot['end_err_elig']))})",
          bool(errs) and max(errs) <= MAX_FACE_ERROR_M),
-        ("no event on healthy full plain-coal", f"{plain_events} events on "
-         f"{len(plain)} logs", bool(plain) and plain_events == 0),
+        *([("no event on healthy full plain-coal", f"{plain_events} events on "
+            f"{len(plain)} logs", plain_events == 0)] if plain else []),
     ]
 
 
@@ -288,12 +296,19 @@ def main(argv: list[str] | None = None) -> int:
                     help="report again from the logs and estimates in the work directory")
     ap.add_argument("--timing", action="store_true", help="also time an 8-hour report")
     ap.add_argument("--no-cases", action="store_true", help="only --timing")
+    for kind, default in (("demo", DEMO_SEEDS), ("plain", PLAIN_SEEDS), ("shift", SHIFT_SEEDS)):
+        ap.add_argument(f"--{kind}-seeds", default=None,
+                        help=f"comma-separated seeds instead of the evaluation set's "
+                             f"{','.join(map(str, default))} ('' for none), e.g. the "
+                             f"tuning seeds or fresh ones, in their own --work-dir")
     args = ap.parse_args(argv)
     work: Path = args.work_dir
     work.mkdir(parents=True, exist_ok=True)
     only = {s for s in args.only.split(",") if s}
     results: list[dict[str, Any]] = []
-    for case in ([] if args.no_cases else cases()):
+    chosen = cases(_seeds(args.demo_seeds, DEMO_SEEDS), _seeds(args.plain_seeds, PLAIN_SEEDS),
+                   _seeds(args.shift_seeds, SHIFT_SEEDS))
+    for case in ([] if args.no_cases else chosen):
         if only and case.name not in only:
             continue
         saved = work / f"{case.name}.score.json"
