@@ -31,7 +31,10 @@ counted only when ``a`` > 0), smoothed over :attr:`SeamSettings.smooth_revs`
 revolutions, switches an episode on above :attr:`SeamSettings.on_score` and off after
 :attr:`SeamSettings.off_revs` revolutions below :attr:`SeamSettings.off_score`
 (hysteresis); its start and end are the first and last revolutions above the lower
-threshold. Revolutions in an episode never enter the baseline.
+threshold. Revolutions in an episode never enter the baseline. A drum in its first
+full-speed revolutions in a role (no baseline of its own yet) carries on an open episode
+against stand-ins, the other drum's baseline of that role and its own sump-in baseline of
+the pass, taking the lesser score (:func:`_references`).
 
 The severity is the rock's share of the drum's load, :math:`\rho` in
 :math:`(x, y) = (b + \rho r)/(1 + \rho)` (``b`` the baseline, ``r`` the rock direction
@@ -86,6 +89,12 @@ class SeamSettings:
     #: An episode this long is a lasting change, not a rock band (band of 12 m at half
     #: speed: about 180 revolutions) [-].
     max_episode_revs: int = 400
+    #: Least scale of the stand-ins for a full-speed baseline a drum has not yet formed
+    #: in its role (its first pass in the role), used only to carry on an open episode:
+    #: the other drum's baseline of the role and the drum's own sump-in baseline of the
+    #: pass. A drum's sump-in ratios sit at most 0.042 from its full-speed ones on the
+    #: tuning seeds (a score of 2 at this scale), a 0.13 m band moves them by 0.15 [-].
+    carry_scale: float = 0.03
 
 
 @dataclass(frozen=True, slots=True)
@@ -219,8 +228,10 @@ def detect_out_of_seam(
             ds.slow_edge.clear()
         ds.last_t = t_i
         a = v = 0.0
-        if len(role.values) >= st.min_baseline_revs:
-            bx, by, bl, sx, sy = role.baseline(st)
+        refs = _references(base, key, pass_of.get((drum, lead, True)), int(ro.pass_index[i]),
+                           ds.on, st)
+        if refs:
+            bx, by, bl, sx, sy = min(refs, key=lambda ref: _change(xi, yi, ref))
             a = (xi - bx) / sx
             v = (yi - by) / sy
             score[drum][i] = math.hypot(a, v) if a > 0 else 0.0
@@ -293,6 +304,47 @@ def detect_out_of_seam(
     episodes = [e for e in episodes if e.last_rev - e.first_rev + 1 >= st.min_revs]
     episodes.sort(key=lambda e: int(revs[e.drum].t_start_ns[e.first_rev]))
     return episodes, smooth
+
+
+def _change(x: float, y: float, ref: tuple[float, float, float, float, float]) -> float:
+    """The score of ``(x, y)`` against a baseline (median and scale): the length of the
+    standardised change, zero unless ``x`` rose."""
+    a, v = (x - ref[0]) / ref[3], (y - ref[1]) / ref[4]
+    return math.hypot(a, v) if a > 0 else 0.0
+
+
+def _references(base: dict[tuple[str, bool, bool], _Role], key: tuple[str, bool, bool],
+                sump_pass: int | None, pass_now: int, in_episode: bool,
+                st: SeamSettings) -> list[tuple[float, float, float, float, float]]:
+    """The baselines a revolution is scored against (median and scale of each).
+
+    The drum's own baseline of its role once it holds :attr:`SeamSettings.min_baseline_revs`
+    revolutions. Before that, at full speed and only while an episode is open (rock met
+    in the sump-in that goes on when the machine speeds up, in a drum's first pass in a
+    role), stand-ins, their scale at least :attr:`SeamSettings.carry_scale`: the other
+    drum's full-speed baseline of the same role (a role's cutting geometry is the same
+    for both drums, their lacings mirror images) and the drum's own sump-in baseline of
+    this pass (the same drum, role and place). The revolution's score is the least
+    against them, so the episode goes on only while the rock shows against both, and the
+    rock never becomes the baseline. Otherwise no baseline, no score.
+    """
+    own = base[key]
+    if len(own.values) >= st.min_baseline_revs:
+        return [own.baseline(st)]
+    drum, lead, slow = key
+    if slow or not in_episode:
+        return []
+    stand = [other for (d, ld, sl), other in base.items()
+             if d != drum and ld == lead and not sl]
+    sump = base.get((drum, lead, True))
+    if sump is not None and sump_pass == pass_now:
+        stand.append(sump)
+    out = []
+    for other in stand:
+        if len(other.values) >= st.min_baseline_revs:
+            bx, by, bl, sx, sy = other.baseline(st)
+            out.append((bx, by, bl, max(sx, st.carry_scale), max(sy, st.carry_scale)))
+    return out
 
 
 def _first_above(revs_: deque[int], edge: deque[float], level: float, default: int) -> int:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -18,7 +20,8 @@ NOISE = 0.012
 def _drum(drum: str, n: int, leading: bool) -> tuple[Revolutions, RevolutionRoles]:
     z = np.zeros(n)
     t0 = np.arange(n, dtype=np.int64) * REV_NS
-    r = Revolutions(drum, np.arange(n), np.arange(n), t0, t0 + REV_NS - 1, 0.135 * np.arange(n),
+    face = np.arange(n, dtype=np.float64) * 0.135
+    r = Revolutions(drum, np.arange(n), np.arange(n), t0, t0 + REV_NS - 1, face,
                     np.full(n, 0.1), np.full(n, 4.65), np.ones(n, dtype=bool),
                     dict.fromkeys(("F_n", "F_x", "F_y", "T_c"), z),
                     dict.fromkeys(("F_n", "F_x", "F_y", "T_c"), z),
@@ -120,3 +123,64 @@ def test_episode_resumed_after_a_stop_starts_after_it() -> None:
     (a0, b0), (a1, b1) = got
     assert abs(a0 - 300) <= 2 and b0 == 339
     assert a1 == 761 and abs(b1 - 799) <= 3
+
+
+def _two_passes(rng: np.random.Generator, n: int, drum: str, rock: tuple[int, int, str] | None,
+                offset: float, sump: int = 0) -> tuple[Revolutions, RevolutionRoles,
+                                                       SeamFeatures]:
+    """The right drum leads in pass 0 (revolutions < n/2), the left in pass 1, which
+    starts with ``sump`` revolutions of sump-in."""
+    r, ro = _drum(drum, n, True)
+    k = np.arange(n)
+    half = k >= n // 2
+    lead = ~half if drum == "right" else half
+    ro = dataclasses.replace(ro, leading=lead, pass_index=half.astype(np.int64),
+                             direction=np.where(half, -1, 1).astype(np.int64),
+                             slow=half & (k < n // 2 + sump))
+    x = np.where(lead, COAL[True][0], COAL[False][0]) + offset
+    y = np.where(lead, COAL[True][1], COAL[False][1]) - offset
+    if rock is not None:
+        a, b, contact = rock
+        rx, ry = rock_direction(bool(lead[a]), contact)
+        x[a:b] = (x[a:b] + 0.12 * rx) / 1.12
+        y[a:b] = (y[a:b] + 0.12 * ry) / 1.12
+    f = SeamFeatures(x + NOISE * rng.standard_normal(n), y + NOISE * rng.standard_normal(n),
+                     np.full(n, 50e3))
+    return r, ro, f
+
+
+def test_rock_from_a_sump_in_into_a_drums_first_full_speed_role_is_found_whole() -> None:
+    # Both drums change role at the new pass (revolution 600), which starts with a
+    # sump-in (to 700); both meet rock in it (from 670), and the rock goes on when the
+    # machine speeds up (seed 15 of the evaluation). Neither drum has cut at full speed in
+    # its new role before: it is scored against the other drum's baseline of that role
+    # (which led, or trailed, in pass 0), so the episode goes on to the rock's end and
+    # the rock never becomes the baseline. Without the stand-in (carry_scale so wide it
+    # says nothing) the episode ends where the sump-in does.
+    rng = np.random.default_rng(26)
+    n = 1200
+    rock = {"left": (670, 780, "roof"), "right": (670, 760, "floor")}
+    revs, roles, feats = {}, {}, {}
+    for drum, off in (("left", 0.006), ("right", -0.006)):
+        revs[drum], roles[drum], feats[drum] = _two_passes(rng, n, drum, rock[drum], off,
+                                                           sump=100)
+    found, _ = detect_out_of_seam(revs, roles, feats)
+    got = {(e.drum, e.contact): (e.first_rev, e.last_rev) for e in found}
+    assert sorted(got) == [("left", "roof"), ("right", "floor")], got
+    for drum, (a, b, contact) in rock.items():
+        first, last = got[(drum, contact)]
+        assert abs(first - a) <= 6 and abs(last - (b - 1)) <= 3, (drum, first, last)
+    blind, _ = detect_out_of_seam(revs, roles, feats, settings=SeamSettings(carry_scale=1.0))
+    assert len(blind) == 2 and all(e.last_rev < 705 for e in blind), blind
+
+
+def test_no_episode_when_drums_change_role_in_coal() -> None:
+    # The two drums' coal baselines of a role differ (they cut it in different passes:
+    # up to 0.055 on the tuning seeds): carried over to the other drum they raise no
+    # episode.
+    rng = np.random.default_rng(27)
+    n = 1200
+    revs, roles, feats = {}, {}, {}
+    for drum, off in (("left", 0.025), ("right", -0.025)):
+        revs[drum], roles[drum], feats[drum] = _two_passes(rng, n, drum, None, off, sump=100)
+    assert detect_out_of_seam(revs, roles, feats)[0] == []
