@@ -26,6 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from mutations import mutate  # benchmarks/, the script's directory
 from typer.testing import CliRunner  # noqa: TID251 - this drives the CLI, as its tests do
 
 from model.params import load_params
@@ -34,30 +35,6 @@ from tests.estimator.synthetic import generate
 from tests.hardening.logs import rewrite, write
 
 ALLOWED = {0, 2, 3, 4, 5}
-
-
-def mutate(seed: bytes, rnd: random.Random) -> bytes:
-    """A few random edits (those of benchmarks/fuzz_mcap.py, which instruments on import)."""
-    data = bytearray(seed)
-    for _ in range(rnd.randint(1, 4)):
-        op = rnd.randrange(6)
-        pos = rnd.randrange(max(len(data), 1))
-        if op == 0 and data:
-            data[pos] ^= 1 << rnd.randrange(8)
-        elif op == 1:
-            del data[pos:]
-        elif op == 2:
-            data[pos:pos] = rnd.randbytes(rnd.randint(1, 16))
-        elif op == 3 and data:
-            data[pos : pos + 8] = rnd.choice(
-                [b"\xff" * 8, b"\x00" * 8, rnd.randbytes(8), (2**31).to_bytes(8, "little"),
-                 b"\x00\x00\x00\x00\x00\x00\xf8\x7f"])           # and a NaN
-        elif op == 4:
-            a = rnd.randrange(max(len(data), 1))
-            data[pos:pos] = data[a : a + rnd.randint(1, 64)]
-        elif op == 5 and data:
-            del data[pos : pos + rnd.randint(1, 32)]
-    return bytes(data)
 
 
 def make_seed(scratch: Path) -> bytes:

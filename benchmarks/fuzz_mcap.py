@@ -49,6 +49,7 @@ else:
 import numpy as np
 from mcap.writer import CompressionType, IndexType, Writer
 from mcap_ros2._dynamic import serialize_dynamic
+from mutations import mutate  # benchmarks/, the script's directory
 
 T0_NS = 1_700_000_000_000_000_000
 _SCRATCH = Path(
@@ -139,30 +140,6 @@ def one_input(data: bytes) -> None:
     for allow in (False, True):
         with contextlib.suppress(FormatError):
             exercise(path, allow)
-
-
-def mutate(seed: bytes, rnd: random.Random) -> bytes:
-    """A few random edits of a seed: byte flips, cuts, insertions, overwrites, copies."""
-    data = bytearray(seed)
-    for _ in range(rnd.randint(1, 4)):
-        op = rnd.randrange(6)
-        pos = rnd.randrange(max(len(data), 1))
-        if op == 0 and data:
-            data[pos] ^= 1 << rnd.randrange(8)
-        elif op == 1:
-            del data[pos:]
-        elif op == 2:
-            data[pos:pos] = rnd.randbytes(rnd.randint(1, 16))
-        elif op == 3 and data:
-            data[pos : pos + 8] = rnd.choice(
-                [b"\xff" * 8, b"\x00" * 8, rnd.randbytes(8), (2**31).to_bytes(8, "little")]
-            )
-        elif op == 4:
-            a = rnd.randrange(max(len(data), 1))
-            data[pos:pos] = data[a : a + rnd.randint(1, 64)]
-        elif op == 5 and data:
-            del data[pos : pos + rnd.randint(1, 32)]
-    return bytes(data)
 
 
 def run_random(seconds: float, seeds: list[bytes], seed: int) -> int:
