@@ -292,6 +292,50 @@ def _segment_steps(C: ComplexArray, x: ComplexArray, a: int, b: int, var: float,
         s, n0 = k + 1, k + 1
 
 
+#: Rounds of re-measuring the wander without the steps found (they converge in two).
+_WANDER_ROUNDS = 3
+
+
+def _steps_and_wander(C: ComplexArray, x: ComplexArray, cuts: list[tuple[int, int]],
+                      var: float, st: PickSettings) -> tuple[list[_Kappa], list[list[_Step]]]:
+    """Steps of every segment and the wander (variance inflation) they were found with.
+
+    The wander is measured on the series less the steps found so far, then the steps
+    are looked for again, until they no longer change. A drum that loses picks often
+    (several per pass) otherwise has its own staircase taken for slow wander: the
+    two-sample statistic straddles a step at most positions once steps are a few
+    hundred revolutions apart, and the small end-ring picks then no longer stand out.
+    A drum with no step keeps the wander of its raw series.
+    """
+    resid = x
+    found: list[tuple[int, ...]] | None = None
+    for _ in range(_WANDER_ROUNDS):
+        Cr = np.concatenate(([0.0 + 0.0j], np.cumsum(resid)))
+        kappa_all = _Kappa(Cr, var, st)
+        # The wander of the imbalance depends on how much the machine shakes (how
+        # imbalanced the other drum is): measured per pass, never below the whole log's.
+        kappas = [_Kappa(Cr[a:b + 1] - Cr[a], var, st, floor=kappa_all) for a, b in cuts]
+        seg_steps = [_segment_steps(C, x, a, b, var, k, st)
+                     for (a, b), k in zip(cuts, kappas, strict=True)]
+        onsets = [tuple(s.onset for s in steps) for steps in seg_steps]
+        if onsets == found or not any(onsets):
+            break
+        found = onsets
+        level = np.zeros_like(x)
+        for steps in seg_steps:
+            for s in steps:
+                # revolution s.onset holds part of each level
+                level[s.onset] += s.step / 2.0
+                level[s.onset + 1:_segment_end(cuts, s.onset)] += s.step
+        resid = x - level
+    return kappas, seg_steps
+
+
+def _segment_end(cuts: list[tuple[int, int]], k: int) -> int:
+    """End of the segment holding index ``k``."""
+    return next(b for a, b in cuts if a <= k < b)
+
+
 def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
                          segment: NDArray[np.int64], drum: str, picks: LacingPicks, *,
                          settings: PickSettings | None = None,
@@ -335,19 +379,14 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
     if n_tot < st.min_baseline_revs + 2:
         return events, sigma
     C = np.concatenate(([0.0 + 0.0j], np.cumsum(x)))
-    kappa_all = _Kappa(C, var, st)
-    kappa = kappa_all
     n_tests = max(1.0, float(n_tot * len(st.windows)))
     lost: set[int] = set()
-    cuts = np.concatenate(([0], np.flatnonzero(np.diff(seg) != 0) + 1, [n_tot]))
+    cuts = [(int(a), int(b)) for a, b in itertools.pairwise(np.concatenate(
+        ([0], np.flatnonzero(np.diff(seg) != 0) + 1, [n_tot])))]
+    kappas, seg_steps = _steps_and_wander(C, x, cuts, var, st)
     level, level_var = 0.0 + 0.0j, 0.0
     first = True
-    for a_raw, b_raw in itertools.pairwise(cuts):
-        a, b = int(a_raw), int(b_raw)
-        # The wander of the imbalance depends on how much the machine shakes (how
-        # imbalanced the other drum is): measured per pass, never below the whole log's.
-        kappa = _Kappa(C[a:b + 1] - C[a], var, st, floor=kappa_all)
-        steps = _segment_steps(C, x, a, b, var, kappa, st)
+    for (a, b), kappa, steps in zip(cuts, kappas, seg_steps, strict=True):
         head_end = min(steps[0].onset if steps else b, a + st.refine_revs)
         head = x[a:head_end]
         if head.size >= st.min_baseline_revs:

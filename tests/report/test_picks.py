@@ -79,7 +79,24 @@ def test_second_loss_on_an_imbalanced_drum(picks: LacingPicks) -> None:
     z[600:] += _lost(picks, 20)
     events, _ = _run(z, picks)
     assert [e.pick_index for e in events] == [5, 20]
-    assert [abs(e.onset_rev - t) <= 2 for e, t in zip(events, (200, 600), strict=True)]
+    assert all(abs(e.onset_rev - t) <= 2 for e, t in zip(events, (200, 600), strict=True))
+
+
+def test_end_ring_picks_between_frequent_vane_losses(picks: LacingPicks) -> None:
+    # A drum losing a pick every 200-250 revolutions in one pass, at the estimator's
+    # imbalance noise on a real shift (0.5 % of the web per revolution): its staircase
+    # must not pass for slow wander, which would hide the small end-ring steps (the
+    # last one was missed on 5 of 6 seeds when the wander was measured with the steps).
+    rng = np.random.default_rng(21)
+    z = complex_noise(rng, 1700, 0.005)
+    losses = {250: 5, 500: 29, 750: 20, 1000: 37, 1250: 12, 1450: 31}
+    for rev, j in losses.items():
+        z[rev:] += _lost(picks, j)
+    events, _ = _run(z, picks)
+    assert len(events) == len(losses)
+    for e, (rev, j) in zip(events, losses.items(), strict=True):
+        assert abs(e.onset_rev - rev) <= 30
+        assert picks.share[e.pick_index] == pytest.approx(picks.share[j])
 
 
 def test_drum_already_imbalanced_when_the_log_starts(picks: LacingPicks) -> None:
