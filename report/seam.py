@@ -80,6 +80,13 @@ class SeamSettings:
     on_score: float = 7.0
     off_score: float = 3.0
     off_revs: int = 3
+    #: In a sump-in an episode also ends once its short score (over
+    #: :attr:`smooth_revs`) has fallen below this share of its peak. The sump-in's
+    #: baseline is learned on its first, lighter revolutions, its ratios drift as the
+    #: web engages, and an episode's revolutions never update it: the long average of
+    #: the light revolutions (:data:`SLOW_REVS`) adds that drift up to a score above
+    #: :attr:`off_score` after the rock has gone [-].
+    end_fraction: float = 0.2
     #: A stop without cutting for longer than this ends an episode [s].
     max_gap_s: float = 8.0
     min_revs: int = 2
@@ -221,11 +228,7 @@ def detect_out_of_seam(
                       or (t_i - ds.last_t) * 1e-9 > st.max_gap_s):
             episodes.append(ds.close(drum, revs[drum], False, score, dxs, dys, rhos, dls, st))
         if ds.last_t and (t_i - ds.last_t) * 1e-9 > st.max_gap_s:
-            ds.rising_from = None                   # nothing starts before a pause
-            ds.recent.clear()
-            ds.slow_dev.clear()
-            ds.slow_rev.clear()
-            ds.slow_edge.clear()
+            ds.forget()                             # nothing starts before a pause
         ds.last_t = t_i
         a = v = 0.0
         refs = _references(base, key, pass_of.get((drum, lead, True)), int(ro.pass_index[i]),
@@ -265,6 +268,7 @@ def detect_out_of_seam(
         if not ds.on and sm > st.on_score:
             ds.on = True
             ds.below = 0
+            ds.peak = edge
             # the episode started where the score first rose above the lower threshold
             ds.start = (ds.rising_from if ds.rising_from is not None
                         else (i if edge > st.off_score or not ro.slow[i]
@@ -272,7 +276,10 @@ def detect_out_of_seam(
             ds.last_hi = i
             role.pending.clear()                    # its onset is no baseline
         elif ds.on:
-            if sm > st.off_score:
+            ds.peak = max(ds.peak, edge)
+            drift = (sm > st.off_score and bool(ro.slow[i])
+                     and edge <= st.end_fraction * ds.peak)
+            if sm > st.off_score and not drift:
                 ds.last_hi = i
                 ds.below = 0
             else:
@@ -280,6 +287,13 @@ def detect_out_of_seam(
                 if ds.below >= st.off_revs:
                     episodes.append(ds.close(drum, revs[drum], False, score, dxs, dys, rhos,
                                              dls, st))
+                    if drift:
+                        # the rock has gone but the score stays up against a stale
+                        # reference: the sump-in's baseline is learned afresh from here
+                        role.values.clear()
+                        role.pending.clear()
+                        role.cached = None
+                        ds.forget()
             if ds.on and ds.last_hi - ds.start > st.max_episode_revs:
                 episodes.append(ds.close(drum, revs[drum], False, score, dxs, dys, rhos,
                                          dls, st))
@@ -368,12 +382,21 @@ class _DrumState:
     start: int = 0
     last_hi: int = 0
     below: int = 0
+    peak: float = 0.0
     last_t: int = 0
     rising_from: int | None = None
     recent: deque[float] = field(default_factory=deque)
     slow_dev: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=SLOW_REVS))
     slow_rev: deque[int] = field(default_factory=lambda: deque(maxlen=SLOW_REVS))
     slow_edge: deque[float] = field(default_factory=lambda: deque(maxlen=SLOW_REVS))
+
+    def forget(self) -> None:
+        """Drop the scores of the revolutions so far (none carries into what follows)."""
+        self.rising_from = None
+        self.recent.clear()
+        self.slow_dev.clear()
+        self.slow_rev.clear()
+        self.slow_edge.clear()
 
     def close(self, drum: str, r: Revolutions, open_end: bool,
               score: dict[str, NDArray[np.float64]], dx: dict[str, NDArray[np.float64]],

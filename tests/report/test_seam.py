@@ -184,3 +184,31 @@ def test_no_episode_when_drums_change_role_in_coal() -> None:
     for drum, off in (("left", 0.025), ("right", -0.025)):
         revs[drum], roles[drum], feats[drum] = _two_passes(rng, n, drum, None, off, sump=100)
     assert detect_out_of_seam(revs, roles, feats)[0] == []
+
+
+def test_episode_in_a_sump_in_ends_with_the_rock_though_the_ratios_drift() -> None:
+    # A long sump-in (slow all along) whose load direction drifts as the web engages
+    # (x from 0.405 to 0.43, as the leading drum of shift seed 18 did), rock from
+    # revolution 170 to 300. The sump-in's baseline was learned before the rock; its
+    # long average adds the drift up to a score above off_score after the rock, so
+    # without the end on the short score's fall the episode ran on for 220 revolutions
+    # (14.8 m on seed 18) and took the floor for its contact.
+    rng = np.random.default_rng(28)
+    n = 500
+    r, ro = _drum("right", n, True)
+    ro = dataclasses.replace(ro, slow=np.ones(n, dtype=bool))
+    k = np.arange(n)
+    x = 0.405 + 0.025 * k / n
+    y = np.full(n, COAL[True][1])
+    rx, ry = rock_direction(True, "roof")
+    x[170:300] = (x[170:300] + 0.12 * rx) / 1.12
+    y[170:300] = (y[170:300] + 0.12 * ry) / 1.12
+    sd = 0.005      # the sump-in's scatter per revolution on seed 18
+    f = SeamFeatures(x + sd * rng.standard_normal(n), y + sd * rng.standard_normal(n),
+                     np.linspace(8e3, 25e3, n))
+    found, _ = detect_out_of_seam({"right": r}, {"right": ro}, {"right": f})
+    got = [(e.contact, e.first_rev, e.last_rev) for e in found]
+    assert len(got) == 1, got
+    contact, first, last = got[0]
+    assert contact == "roof"
+    assert abs(first - 170) <= 3 and abs(last - 299) <= 3
