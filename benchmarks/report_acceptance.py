@@ -155,6 +155,7 @@ def summarise(r: dict[str, Any]) -> dict[str, Any]:
         "found_depths": [m["depth_m"] for m in ss["matches"] if m["depth_m"] is not None],
         "missed": missed, "missed_eligible": missed_elig,
         "picks_missed": sp["missed"], "picks_false": sp["false"], "seam_false_list": ss["false"],
+        "picks_not_scored": sp.get("not_scored", []),
         "latency_median_of_log": sp["latency_revolutions"]["median"],
         "times": r.get("times", {}),
     }
@@ -188,7 +189,7 @@ def pool(rows: list[dict[str, Any]]) -> dict[str, Any]:
         tot[k] = sum(r[k] for r in rows)
     for k in ("latencies_revs", "start_err_elig", "end_err_elig", "start_err_all",
               "end_err_all", "found_depths", "missed", "missed_eligible", "picks_missed",
-              "picks_false", "seam_false_list"):
+              "picks_false", "seam_false_list", "picks_not_scored"):
         tot[k] = [x for r in rows for x in r[k]]
     tot["latency_median_of_log"] = None
     tot["times"] = {k: sum(r["times"].get(k, 0.0) for r in rows)
@@ -342,6 +343,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"missed pick: {m}")
         for m in tot["picks_false"]:
             print(f"false pick: {m}")
+        for m in tot["picks_not_scored"]:
+            print(f"pick lost after its drum's last cutting revolution (not scored): {m}")
         for m in tot["seam_false_list"]:
             print(f"false out-of-seam: {m}")
         plain = [r for r in rows if r["name"].startswith("plain-coal")]

@@ -16,7 +16,9 @@ Only for logs that carry it (``shearer.truth`` metadata, key ``events``; see
   matched to the latest unmatched loss of that drum that started before it was
   detected (within :data:`PICK_TOLERANCE_S`) and at most :data:`PICK_MAX_WAIT_S` before.
   Latency counts the drum's cutting revolutions from the loss to the detection (a pick
-  lost while the machine stands is seen only once it cuts again) and the time.
+  lost while the machine stands is seen only once it cuts again) and the time. A loss
+  after the drum's last cutting revolution in the log is not scored (``not_scored``):
+  nothing in the data shows it.
 
 Face positions: the truth gives the machine's position on the face; the estimate the
 odometry, which starts at zero. The offset between the two frames is the median of
@@ -79,8 +81,15 @@ def score(events: list[ReportEvent], truth: list[dict[str, Any]], *, offset_m: f
     }
 
 
-def _score_picks(det: list[ReportEvent], truth: list[dict[str, Any]], offset_m: float,
+def _score_picks(det: list[ReportEvent], truth_all: list[dict[str, Any]], offset_m: float,
                  cutting_times: dict[str, NDArray[np.int64]]) -> dict[str, Any]:
+    # A pick lost after its drum's last cutting revolution left no trace in the data.
+    def cut_after(t: dict[str, Any]) -> int:
+        ct = cutting_times.get(str(t.get("drum")), np.zeros(0, dtype=np.int64))
+        return int(np.count_nonzero(ct > int(t["start_time_ns"])))
+
+    truth = [t for t in truth_all if cut_after(t) > 0]
+    unseen = [_brief(t) for t in truth_all if cut_after(t) == 0]
     matched: dict[int, int] = {}
     for i in sorted(range(len(det)), key=lambda k: det[k].detected_time_ns):
         e = det[i]
@@ -132,6 +141,7 @@ def _score_picks(det: list[ReportEvent], truth: list[dict[str, Any]], offset_m: 
         "matches": sorted(matches, key=lambda m: m["true_start_time_ns"]),
         "missed": [_brief(truth[j]) for j in range(n_t) if j not in matched.values()],
         "false": [_brief(det[i].to_json()) for i in range(n_d) if i not in matched],
+        "not_scored": unseen,
     }
 
 

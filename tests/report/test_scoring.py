@@ -57,6 +57,18 @@ def test_pick_matching_latency_and_errors() -> None:
     assert len(sc["false"]) == 1
 
 
+def test_pick_lost_after_the_drums_last_cutting_revolution_is_not_scored() -> None:
+    # the left drum stops cutting at 600 s; a pick it loses at 700 s leaves no trace
+    truth = [_truth_pick("left", 200, 120.0, 5), _truth_pick("left", 700, 150.0, 7)]
+    det = [_pick("left", 201, 205, 20.5, 5)]
+    revs = T0 + (S * np.arange(0.0, 600.0, 1.35)).astype(np.int64)
+    sc = score(det, truth, offset_m=100.0, end_ns=T0 + 1000 * S,
+               cutting_times={"left": revs, "right": revs})["pick_failure"]
+    assert (sc["true"], sc["matched"], sc["recall"]) == (1, 1, 1.0)
+    assert [m["start_time_ns"] for m in sc["not_scored"]] == [T0 + 700 * S]
+    assert sc["missed"] == []
+
+
 def test_seam_overlap_matching_and_acceptance_subset() -> None:
     truth = [_truth_seam("right", 100, 140, 110.0, 114.0, "roof", 0.15),
              _truth_seam("left", 300, 310, 130.0, 131.0, "floor", 0.2),    # 1 m: not in subset
