@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 
 from model.params import ShearerParams, load_params
+from model.plant import FORCE_NAMES
+from model.shaping import get_design
 
 from .detect import EVENT_KINDS, Detections, ReportEvent, detect
 from .errors import NoCuttingError, ReportInputError, ReportOutputExistsError, ReportUsageError
@@ -131,6 +133,15 @@ def _estimate_first(log: Path, out_dir: Path, params: ShearerParams, overwrite: 
                        EstimateOptions(design="harmonic7-odd"), overwrite=overwrite,
                        progress=progress)
     return res.parquet, res.wall_s, res.damaged
+
+
+def _carries_order3(design: str | None) -> bool:
+    """Whether the estimate's design gives the horizontal forces drum order 3."""
+    try:
+        orders = get_design(design or "").orders
+    except ValueError:
+        return False
+    return all(3 in orders[FORCE_NAMES.index(f)] for f in ("F_xl", "F_xr"))
 
 
 def _resolve_log(est: Estimate, given: Path | None) -> Path | None:
@@ -265,7 +276,8 @@ def make_report(input_path: Path, options: ReportOptions, *,
                              "machine moving, loaded); nothing to report")
     feats = {d: seam_features(revs[d], roles[d], params) for d in DRUMS}
     det = detect(revs, roles, feats, params, lacing_picks(params),
-                 pick_settings=options.pick, seam_settings=options.seam)
+                 pick_settings=options.pick, seam_settings=options.seam,
+                 order3=_carries_order3(est.metadata.get("design")))
     rstats = {d: revolution_stats(revs[d], roles[d], params) for d in DRUMS}
     stats = aggregate(revs, roles, rstats, passes, N_ORDERS)
     bins = face_bins(revs, roles, rstats, options.face_bin_m)

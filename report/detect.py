@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from model.params import ShearerParams
 
 from .passes import RevolutionRoles
-from .picks import PickFailure, PickSettings, detect_pick_failures, imbalance
+from .picks import PickFailure, PickSettings, detect_pick_failures, imbalance, imbalance3
 from .revolutions import Revolutions
 from .seam import SeamEpisode, SeamFeatures, SeamSettings, detect_out_of_seam
 from .signature import LacingPicks
@@ -75,8 +75,13 @@ class Detections:
 def detect(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
            features: dict[str, SeamFeatures], params: ShearerParams, lacing: LacingPicks,
            *, pick_settings: PickSettings | None = None,
-           seam_settings: SeamSettings | None = None) -> Detections:
-    """Run both detectors; events in time order."""
+           seam_settings: SeamSettings | None = None, order3: bool = False) -> Detections:
+    """Run both detectors; events in time order.
+
+    ``order3``: the estimate carries drum order 3 of the horizontal forces (design
+    ``harmonic7-odd``), so a pick-failure step's order-3 part helps tell which picks
+    were lost (:func:`report.picks.imbalance3`).
+    """
     episodes, seam_score = detect_out_of_seam(revs, roles, features, settings=seam_settings)
     events: list[ReportEvent] = []
     for ep in episodes:
@@ -102,7 +107,8 @@ def detect(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
                 usable[max(0, ep.first_rev - SEAM_MARGIN_REVS):ep.last_rev
                        + SEAM_MARGIN_REVS + 1] = False
         z = imbalance(r, ro, params)
-        picks, sigma = detect_pick_failures(z, usable, ro.pass_index, drum, lacing,
+        z3 = imbalance3(r, ro, params) if order3 and r.coef["F_x"].shape[1] > 3 else None
+        picks, sigma = detect_pick_failures(z, usable, ro.pass_index, drum, lacing, z3=z3,
                                             settings=pick_settings)
         zs[drum], usable_all[drum], sigmas[drum], found[drum] = z, usable, sigma, picks
         for pf in picks:

@@ -50,7 +50,7 @@ from .passes import RevolutionRoles
 from .revolutions import Revolutions
 from .signature import ANGLE_SD_RAD, LacingPicks, feed_coupling, templates
 
-__all__ = ["PickFailure", "PickSettings", "detect_pick_failures", "imbalance"]
+__all__ = ["PickFailure", "PickSettings", "detect_pick_failures", "imbalance", "imbalance3"]
 
 ComplexArray = NDArray[np.complex128]
 
@@ -148,6 +148,42 @@ def imbalance(revs: Revolutions, roles: RevolutionRoles,
             b, b2 = feed_coupling(params, drum=revs.drum, direction=float(direction),
                                   leading=lead)
             z[m] = (c1[m] / T[m] - b * wobble[m] - b2 * np.conj(wobble[m])) / S
+    return z
+
+
+#: Systematic error of the order-3 phase of a lost pick's step [rad] (tuning seeds:
+#: 0.27 rad rms over 17 losses).
+ANGLE3_SD_RAD = 0.3
+#: Least fall of the two-order normalised residual for which one more lost pick
+#: explains a step better (:func:`_match`) [-].
+SPLIT_GAIN = 8.0
+
+
+def imbalance3(revs: Revolutions, roles: RevolutionRoles,
+               params: ShearerParams) -> ComplexArray:
+    r"""The drum's order-3 imbalance per revolution (NaN where it does not cut).
+
+    .. math::
+        z^{(3)}_n = \frac{c_3^{F_x}/\bar T_c}{S_3^{F_x}}
+                 = \sum_{\text{lost}} (s_j/w)\,e^{3i\varphi_j} + \text{noise},
+
+    from the horizontal force's order-3 coefficient: the torque's vanishes for the
+    leading drum (its chip law, a half-wave cosine, has no order 3), the horizontal
+    force's does not (:mod:`report.signature`). It tells which picks a step means, it
+    does not find steps: it needs a design with order 3 (``harmonic7-odd``) and is
+    noisier than the order-1 imbalance.
+    """
+    z = np.full(revs.n, complex(np.nan, np.nan))
+    T = revs.mean["T_c"]
+    c3 = revs.coef["F_x"][:, 3]
+    for direction in (1, -1):
+        for lead in (True, False):
+            m = roles.cutting & (roles.direction == direction) & (roles.leading == lead)
+            if not m.any():
+                continue
+            S = templates(params, drum=revs.drum, direction=float(direction),
+                          leading=lead, n_orders=3).F_x[3]
+            z[m] = c3[m] / T[m] / S
     return z
 
 
@@ -252,6 +288,8 @@ class _Step:
     detect: int
     step: complex
     var: float
+    pre: slice          # the revolutions the step was estimated from, before and after
+    post: slice
 
 
 def _segment_steps(C: ComplexArray, x: ComplexArray, a: int, b: int, var: float,
@@ -288,7 +326,8 @@ def _segment_steps(C: ComplexArray, x: ComplexArray, a: int, b: int, var: float,
                 or abs(step) < st.min_step or kept < 0.5):
             n0 = n_alarm + 1
             continue
-        out.append(_Step(k, n_alarm, step, v))
+        out.append(_Step(k, n_alarm, step, v, slice(max(s, k - st.baseline_revs), k),
+                         slice(k + 1, stop)))
         s, n0 = k + 1, k + 1
 
 
@@ -338,6 +377,7 @@ def _segment_end(cuts: list[tuple[int, int]], k: int) -> int:
 
 def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
                          segment: NDArray[np.int64], drum: str, picks: LacingPicks, *,
+                         z3: ComplexArray | None = None,
                          settings: PickSettings | None = None,
                          ) -> tuple[list[PickFailure], float]:
     """Detect lost picks of one drum.
@@ -362,6 +402,10 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
     drum : str
     picks : LacingPicks
         The drum's lacing, for the matching pick.
+    z3 : (n,) complex, optional
+        The order-3 imbalance (:func:`imbalance3`): not for detecting, for telling which
+        picks a step means (two picks lost in one stop can add up to one pick's step
+        at order 1, not at order 3).
 
     Returns
     -------
@@ -371,6 +415,10 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
     st = settings or PickSettings()
     idx = np.flatnonzero(usable & np.isfinite(z))
     x = z[idx]
+    x3 = None if z3 is None else z3[idx]
+    if x3 is not None and not np.isfinite(x3).all():
+        x3 = None
+    var3 = 1.0 if x3 is None else _noise_var(x3)
     seg = segment[idx]
     n_tot = x.shape[0]
     var = _noise_var(x)
@@ -385,6 +433,7 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
         ([0], np.flatnonzero(np.diff(seg) != 0) + 1, [n_tot])))]
     kappas, seg_steps = _steps_and_wander(C, x, cuts, var, st)
     level, level_var = 0.0 + 0.0j, 0.0
+    level3, level3_var = 0.0 + 0.0j, 0.0
     first = True
     for (a, b), kappa, steps in zip(cuts, kappas, seg_steps, strict=True):
         head_end = min(steps[0].onset if steps else b, a + st.refine_revs)
@@ -404,86 +453,135 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
                 lam_m = np.abs(np.cumsum(head) / m - level) ** 2 / v_m
                 hit = np.flatnonzero((lam_m > st.glr_threshold) & (m >= 2))
                 det = a + (int(hit[0]) if hit.size else head.size - 1)
-                events += _events(drum, int(idx[a]), int(idx[det]), d, v, picks, lost,
+                obs3 = None
+                if x3 is not None:
+                    late3 = x3[a + head.size // 2:head_end]
+                    sys3 = (st.role_change_sd * abs(level3)) ** 2 + st.healthy_sd ** 2 * first
+                    obs3 = (complex(late3.mean() - level3),
+                            var3 * float(kappa(late3.size)) / late3.size + level3_var + sys3)
+                events += _events(drum, int(idx[a]), int(idx[det]), d, v, obs3, picks, lost,
                                   n_tests, st)
         for stp in steps:
+            obs3 = None
+            if x3 is not None:
+                n_pre, n_post = stp.pre.stop - stp.pre.start, stp.post.stop - stp.post.start
+                obs3 = (complex(x3[stp.post].mean() - x3[stp.pre].mean()),
+                        var3 * (float(kappa(n_post)) / n_post + float(kappa(n_pre)) / n_pre))
             events += _events(drum, int(idx[stp.onset]), int(idx[stp.detect]), stp.step,
-                              stp.var, picks, lost, n_tests, st)
+                              stp.var, obs3, picks, lost, n_tests, st)
         last = steps[-1].onset + 1 if steps else a
-        tail = x[max(last, b - st.refine_revs):b]
+        tail_at = slice(max(last, b - st.refine_revs), b)
+        tail = x[tail_at]
         if tail.size:
             level = complex(tail.mean())
             level_var = var * float(kappa(tail.size)) / tail.size
+            if x3 is not None:
+                level3 = complex(x3[tail_at].mean())
+                level3_var = var3 * float(kappa(tail.size)) / tail.size
             first = False
     events.sort(key=lambda e: e.onset_rev)
     return events, sigma
 
 
 def _events(drum: str, onset: int, detect: int, step: complex, var_step: float,
-            picks: LacingPicks, lost: set[int], n_tests: float,
-            st: PickSettings) -> list[PickFailure]:
+            obs3: tuple[complex, float] | None, picks: LacingPicks, lost: set[int],
+            n_tests: float, st: PickSettings) -> list[PickFailure]:
     """The lost picks that explain ``step`` (one, or up to three lost together)."""
     lam = abs(step) ** 2 / var_step
     # One minus the Bonferroni bound of the chance that noise alone gave this step.
     confidence = max(0.0, 1.0 - n_tests * math.exp(-min(lam, 700.0)))
     out = []
-    for best, prob, cands, part in _match(step, var_step, picks, lost, st):
+    for best, prob, cands, part in _match(step, var_step, obs3, picks, lost, st):
         lost.add(best)
         out.append(PickFailure(drum, onset, detect, part, lam, math.sqrt(var_step),
                                confidence, best, prob, cands))
     return out
 
 
-def _match(step: complex, var_step: float, picks: LacingPicks, lost: set[int],
-           st: PickSettings) -> list[tuple[int, float, list[tuple[int, float]], complex]]:
-    """The picks whose loss best explains ``step``.
+def _match(step: complex, var_step: float, obs3: tuple[complex, float] | None,
+           picks: LacingPicks, lost: set[int], st: PickSettings,
+           ) -> list[tuple[int, float, list[tuple[int, float]], complex]]:
+    r"""The picks whose loss best explains ``step`` (and its order-3 step ``obs3``).
 
-    Each candidate ``j`` predicts :math:`(s_j/w) e^{i\\varphi_j}`; the step's variance adds
-    the templates' systematic angle and amplitude errors. One pick unless the step is
-    too large for one (residual beyond three standard deviations): then the most likely
-    pair, then triple (picks lost during one stop or sump-in). For each pick: index,
+    Each candidate ``j`` predicts :math:`(s_j/w) e^{i\varphi_j}` at order 1 and
+    :math:`(s_j/w) e^{3i\varphi_j}` at order 3; each step's variance adds the templates'
+    systematic angle and amplitude errors. With order 1 alone: one pick unless its
+    normalised residual is beyond about three standard deviations, then the most likely
+    pair, then triple (picks lost during one stop or sump-in). With order 3 too: the
+    pair (triple) when it lowers the residual by :data:`SPLIT_GAIN` (twice that). Two
+    picks 110 degrees apart add up to one pick between them at order 1; at order 3 they
+    are 330 degrees apart and add up to twice the share. For each pick: index,
     posterior probability among the candidates, the three most likely candidates and
     its share of the step.
     """
     pred = picks.share * np.exp(1j * picks.angle_rad)
     sys_var = (picks.share * ANGLE_SD_RAD) ** 2 + (picks.share * st.amplitude_sd) ** 2
+    pred3 = picks.share * np.exp(3j * picks.angle_rad)
+    sys3 = (picks.share * ANGLE3_SD_RAD) ** 2 + (picks.share * st.amplitude_sd) ** 2
     avail = np.array([j not in lost for j in range(picks.n)])
     if not avail.any():
         avail[:] = True
     cand = np.flatnonzero(avail)
 
-    def posterior(target: complex, var: float) -> tuple[int, float, list[tuple[int, float]]]:
-        v = var + sys_var[cand]
-        logl = -np.abs(target - pred[cand]) ** 2 / v - np.log(v)
+    def resid(combos: NDArray[np.int64], t1: complex, t3: complex) -> NDArray[np.float64]:
+        """Normalised residual of each combination (rows of pick indices)."""
+        r = np.abs(t1 - pred[combos].sum(axis=1)) ** 2 / (var_step + sys_var[combos].sum(axis=1))
+        if obs3 is not None:
+            r = r + (np.abs(t3 - pred3[combos].sum(axis=1)) ** 2
+                     / (obs3[1] + sys3[combos].sum(axis=1)))
+        return np.asarray(r, dtype=np.float64)
+
+    def posterior(t1: complex, t3: complex) -> tuple[int, float, list[tuple[int, float]]]:
+        v = var_step + sys_var[cand]
+        logl = -resid(cand[:, None], t1, t3) - np.log(v)
+        if obs3 is not None:
+            logl = logl - np.log(obs3[1] + sys3[cand])
         p = np.exp(logl - logl.max())
         p /= p.sum()
         order = np.argsort(-p)
         cands = [(int(cand[j]), float(p[j])) for j in order[:3] if p[j] > 0.01]
         return int(cand[order[0]]), float(p[order[0]]), cands
 
-    best1 = posterior(step, var_step)
+    s3 = obs3[0] if obs3 is not None else 0j
+    best1 = posterior(step, s3)
     j1 = best1[0]
-    tol = 9.0  # chi^2_2 / 2 beyond three standard deviations
-    if abs(step - pred[j1]) ** 2 / (var_step + sys_var[j1]) <= tol or cand.size < 2:
-        return [(*best1, step)]
-    # Pairs, then triples, of the available picks: the combination with the least
-    # normalised residual.
     best_combo: tuple[int, ...] = (j1,)
-    best_r = abs(step - pred[j1]) ** 2 / (var_step + sys_var[j1])
-    for k in (2, 3):
-        combos = _combinations(cand, k)
-        tot = pred[combos].sum(axis=1)
-        vv = var_step + sys_var[combos].sum(axis=1)
-        r = np.abs(step - tot) ** 2 / vv
-        i = int(np.argmin(r))
-        if r[i] < best_r:
-            best_combo, best_r = tuple(int(j) for j in combos[i]), float(r[i])
+    best_r = float(resid(np.array([[j1]]), step, s3)[0])
+    if cand.size < 2:
+        return [(*best1, step)]
+    if obs3 is None:
+        # One pick unless it is off by more than three standard deviations (chi^2_2 / 2),
+        # then the pair, then the triple, with the least normalised residual.
+        tol = 9.0
         if best_r <= tol:
-            break
+            return [(*best1, step)]
+        for k in (2, 3):
+            combos = _combinations(cand, k)
+            r = resid(combos, step, s3)
+            i = int(np.argmin(r))
+            if r[i] < best_r:
+                best_combo, best_r = tuple(int(j) for j in combos[i]), float(r[i])
+            if best_r <= tol:
+                break
+    else:
+        # With both orders, each further pick must lower the residual by SPLIT_GAIN: a
+        # pick that fits gives a residual of Gamma(2, 1), beyond 8 only 0.3 % of the
+        # time, and the best of the ~10^3 pairs fits noise a little better still.
+        score = best_r
+        for k in (2, 3):
+            combos = _combinations(cand, k)
+            r = resid(combos, step, s3)
+            i = int(np.argmin(r))
+            if r[i] + SPLIT_GAIN * (k - 1) < score:
+                best_combo, best_r = tuple(int(j) for j in combos[i]), float(r[i])
+                score = best_r + SPLIT_GAIN * (k - 1)
+        if len(best_combo) == 1:
+            return [(*best1, step)]
     out = []
     for j in best_combo:
         rest = step - sum(pred[q] for q in best_combo if q != j)
-        idx, prob, cands = posterior(complex(rest), var_step)
+        rest3 = s3 - sum(pred3[q] for q in best_combo if q != j)
+        idx, prob, cands = posterior(complex(rest), complex(rest3))
         out.append((j, prob if idx == j else 1.0 / len(cand), cands, complex(pred[j])))
     return out
 

@@ -25,15 +25,15 @@ def picks(params: ShearerParams) -> LacingPicks:
     return lacing_picks(params)
 
 
-def _lost(picks: LacingPicks, j: int) -> complex:
-    return complex(picks.share[j] * np.exp(1j * picks.angle_rad[j]))
+def _lost(picks: LacingPicks, j: int, order: int = 1) -> complex:
+    return complex(picks.share[j] * np.exp(1j * order * picks.angle_rad[j]))
 
 
 def _run(z: np.ndarray, picks: LacingPicks, segment: np.ndarray | None = None,
-         **settings: float):  # type: ignore[no-untyped-def]
+         z3: np.ndarray | None = None, **settings: float):  # type: ignore[no-untyped-def]
     usable = np.ones(z.shape[0], dtype=bool)
     seg = np.zeros(z.shape[0], dtype=np.int64) if segment is None else segment
-    return detect_pick_failures(z, usable, seg, "right", picks,
+    return detect_pick_failures(z, usable, seg, "right", picks, z3=z3,
                                 settings=PickSettings(**settings))  # type: ignore[arg-type]
 
 
@@ -141,6 +141,40 @@ def test_two_picks_lost_together_are_two_events(picks: LacingPicks) -> None:
     assert len(events) == 2
     assert {e.onset_rev for e in events} == {events[0].onset_rev}
     assert abs(sum(e.step for e in events) - (_lost(picks, 2) + _lost(picks, 6))) < 0.01
+
+
+def test_two_picks_lost_in_one_stop_told_apart_by_order_3(picks: LacingPicks) -> None:
+    # Vane picks 13 and 26 sit 109 degrees apart: lost together (shift seed 19's right
+    # drum lost them within one turnaround) their order-1 steps add up to 1.17 times one
+    # pick's share, between them, which one pick explains within its template error.
+    # At order 3 they are 327 degrees apart and add up to 1.9 shares.
+    assert abs(math.remainder(picks.angle_rad[26] - picks.angle_rad[13], 2 * math.pi)) \
+        == pytest.approx(1.9, abs=0.05)
+    rng = np.random.default_rng(23)
+    n = 900
+    z = complex_noise(rng, n, 0.005)
+    z3 = complex_noise(rng, n, 0.009)      # the order-3 imbalance's noise on the shifts
+    for j in (13, 26):
+        z[400:] += _lost(picks, j)
+        z3[400:] += _lost(picks, j, order=3)
+    alone, _ = _run(z, picks)
+    assert len(alone) == 1
+    both, _ = _run(z, picks, z3=z3)
+    assert sorted(e.pick_index for e in both) == [13, 26]
+    assert all(abs(e.onset_rev - 400) <= 2 for e in both)
+
+
+def test_order_3_splits_no_single_loss(picks: LacingPicks) -> None:
+    # every vane and end-ring pick lost alone, once each on its own drum: one event each
+    rng = np.random.default_rng(24)
+    for j in range(picks.n):
+        z = complex_noise(rng, 600, 0.005)
+        z3 = complex_noise(rng, 600, 0.009)
+        z[300:] += _lost(picks, j)
+        z3[300:] += _lost(picks, j, order=3)
+        events, _ = _run(z, picks, z3=z3)
+        assert len(events) == 1, (j, [e.pick_index for e in events])
+        assert picks.share[events[0].pick_index] == pytest.approx(picks.share[j])
 
 
 def test_transient_that_does_not_stay_is_no_event(picks: LacingPicks) -> None:
