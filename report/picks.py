@@ -272,14 +272,17 @@ def _first_alarm(C: ComplexArray, s: int, n_tot: int, var: float, st: PickSettin
 def _change_point(z: ComplexArray, s: int, n_alarm: int, st: PickSettings) -> int:
     """Maximum-likelihood split of ``z[s .. n_alarm]`` into a baseline and a new level."""
     k_lo = max(s + st.min_baseline_revs, n_alarm - max(st.windows) + 1)
-    best_k, best = n_alarm, -1.0
-    for k in range(k_lo, n_alarm + 1):
-        pre = z[max(s, k - st.baseline_revs):k]
-        post = z[k:n_alarm + 1]
-        score = abs(post.mean() - pre.mean()) ** 2 / (1.0 / post.size + 1.0 / pre.size)
-        if score > best:
-            best_k, best = k, score
-    return best_k
+    if k_lo > n_alarm:
+        return n_alarm
+    k = np.arange(k_lo, n_alarm + 1)
+    lo = np.maximum(s, k - st.baseline_revs)
+    a = int(lo[0])
+    C = np.concatenate(([0.0 + 0.0j], np.cumsum(z[a:n_alarm + 1])))
+    n_pre, n_post = k - lo, n_alarm + 1 - k
+    pre = (C[k - a] - C[lo - a]) / n_pre
+    post = (C[n_alarm + 1 - a] - C[k - a]) / n_post
+    score = np.abs(post - pre) ** 2 / (1.0 / n_post + 1.0 / n_pre)
+    return int(k[int(np.argmax(score))])
 
 
 @dataclass(slots=True)
