@@ -224,12 +224,14 @@ def _axial_forces(reader: LogReader, data: SensorData, w: Windows, span: tuple[i
                   ) -> tuple[NDArray[np.bool_], FloatArray, FloatArray]:
     """Estimated axial arm forces (Eq. 24 rows 2-3) at the strain samples of
     ``segments``: (which strain samples, left, right)."""
+    from estimator.noise import CALIBRATION_TUNING
     from estimator.pipeline import EstimateOptions, run_engine
 
     nominal = params.strain.as_array()
     est = EstimateOptions(design=options.design, smoother=True, dt=options.dt,
                           strain_gains=(K_c, float(nominal[1]), float(nominal[2])),
-                          calibration_source="calibration", exclude=("eps_l", "eps_r"))
+                          calibration_source="calibration", exclude=("eps_l", "eps_r"),
+                          noise=CALIBRATION_TUNING.get(options.design))
     with _WindowReader(reader.path, span[0], span[1]) as window:
         run = run_engine(window, params, est, progress=progress)
     t_step = run.grid.time_ns(np.arange(run.grid.n_steps))

@@ -1,5 +1,23 @@
 r"""Noise model of the estimator: measurement noise from the sensor specification,
 process noise of the shaping filters tuned once (see :data:`DEFAULT_TUNING`).
+
+Tuning seeds (`plain-coal`): 1, then 1, 4, 5 and 6 for the harmonic-7 designs. The
+evaluation seeds (2, 3, 11, 12, 13 in ``tests/estimator/test_table2.py``) were never
+tuned on.
+
+What no tuning reaches, on the harmonic-7 designs' worst force, the trailing (left)
+drum's F_yl (measured on seeds 1-6 and 11-13):
+
+- its content beyond drum order 15, 0.45-1.09 % of its mean
+  (``benchmarks/order_floor.py``), mostly the vane picks' passing orders 34 and 36 and
+  the ring picks' order 16: the trailing drum's picks enter the coal at the bench with
+  nearly their full chip. No state of these designs is near those orders, so it is a
+  floor under their RMSE;
+- the rest, 230-250 N RMS before the retune on every seed (about F_yr's, in newtons),
+  is set mostly by the cylinder moment transducer: with its noise 100 times lower
+  (seed 5, a diagnostic simulation) F_yl falls from 1.46 % to 1.17 %, and with the
+  drive torque's also lower to 1.09 %, the floor. F_yl's mean is small (21-29 kN
+  against F_yr's 39-48 kN), which makes both large in percent.
 """
 
 from __future__ import annotations
@@ -12,7 +30,7 @@ import numpy as np
 from model.params import ShearerParams
 from model.plant import FORCE_NAMES
 
-__all__ = ["DEFAULT_TUNING", "TUNING", "EkfNoise", "kind_sd", "tuning_for"]
+__all__ = ["CALIBRATION_TUNING", "DEFAULT_TUNING", "TUNING", "EkfNoise", "kind_sd", "tuning_for"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,8 +89,9 @@ DEFAULT_TUNING = EkfNoise(
     harmonic_density=(1.0e3, 1.0e3, 5.0e2, 5.0e2, 5.0e2, 5.0e2, 5.0e2, 5.0e2),
 )
 
-#: Per design, tuned once with ``benchmarks/tune_noise.py`` on `plain-coal` seed 1 (never
-#: on an evaluation seed). A design whose internal model misses part of the forces needs
+#: Per design, tuned once with ``benchmarks/tune_noise.py`` on `plain-coal` seed 1 (the
+#: harmonic-7 designs' cutting loads then on seeds 1, 4, 5 and 6; never on an evaluation
+#: seed). A design whose internal model misses part of the forces needs
 #: random walks fast enough to follow that part: the step design's steps must follow the
 #: drum harmonics.
 TUNING: dict[str, EkfNoise] = {
@@ -91,19 +110,35 @@ TUNING: dict[str, EkfNoise] = {
     #   1.05 / 0.62 % at x0.5, 0.02 s, 3e-3 (the x0.25 row: 1.08 / 0.65 %).
     # - harmonic roll-off 0.5-2 with harmonics 5e1-4e2: 0.98-1.16 %; 1.00 / 0.59 % at
     #   1 with 2e2 (0.99 % at 1 with 1e2, 0.98 % at 1.5: a plateau).
-    "harmonic7": EkfNoise(step_density=(1e4, 1e4) + (2e3,) * 6,
-                          harmonic_density=(2e2,) * 8, harmonic_rolloff=1.0,
-                          force_residual=(2e3, 2e3) + (7.5e2,) * 6, residual_time=0.02,
+    # - then on seeds 1, 4, 5 and 6 together (the single-seed optimum was flat), smoother
+    #   worst per seed: 1.00 1.07 1.46 1.31 % before; cutting steps 7e2-4e3 x residual
+    #   x1-3 x harmonics 1e2-4e2 x roll-off 1-2 x residual_time 0.01-0.04 s: a plateau
+    #   at 0.95-0.97 1.04-1.06 1.40-1.43 1.24-1.27; chosen 1.4e3, residual 1.125e3, roll-off
+    #   1.5: 0.95 1.05 1.41 1.25 (mean 0.61 %). F_yl is the worst on every seed, and most
+    #   of what is left is no tuning's: see the module docstring.
+    "harmonic7": EkfNoise(step_density=(1e4, 1e4) + (1.4e3,) * 6,
+                          harmonic_density=(2e2,) * 8, harmonic_rolloff=1.5,
+                          force_residual=(2e3, 2e3) + (1.125e3,) * 6, residual_time=0.02,
                           plant_accel_density=3e-3),
     # step-only normal forces must follow the skids' share of the drum ripple (normal
     # steps 3e4-3e5 all give worst 1.13 %, mean 0.77-0.78 % with cutting steps 2e3 and
     # the earlier residual and harmonics)
-    "harmonic7-step-normal": EkfNoise(step_density=(1e5, 1e5) + (2e3,) * 6,
-                                      harmonic_density=(2e2,) * 8, harmonic_rolloff=1.0,
-                                      force_residual=(2e3, 2e3) + (7.5e2,) * 6,
+    "harmonic7-step-normal": EkfNoise(step_density=(1e5, 1e5) + (1.4e3,) * 6,
+                                      harmonic_density=(2e2,) * 8, harmonic_rolloff=1.5,
+                                      force_residual=(2e3, 2e3) + (1.125e3,) * 6,
                                       residual_time=0.02, plant_accel_density=3e-3),
     "harmonic7-odd": EkfNoise(step_density=(1e5, 1e5) + (1e4,) * 6,
                               harmonic_density=(1e2,) * 8),
+}
+
+#: The calibration's estimator runs (arm strains left out, ``calibrate.procedure``) keep
+#: the harmonic-7 tuning they were validated with, seed 1's alone: the retune above on
+#: seeds 1, 4, 5 and 6 served Table 2, with the arm strains in.
+CALIBRATION_TUNING: dict[str, EkfNoise] = {
+    "harmonic7": EkfNoise(step_density=(1e4, 1e4) + (2e3,) * 6,
+                          harmonic_density=(2e2,) * 8, harmonic_rolloff=1.0,
+                          force_residual=(2e3, 2e3) + (7.5e2,) * 6, residual_time=0.02,
+                          plant_accel_density=3e-3),
 }
 
 
