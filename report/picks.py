@@ -154,6 +154,10 @@ def imbalance(revs: Revolutions, roles: RevolutionRoles,
 #: Systematic error of the order-3 phase of a lost pick's step [rad] (tuning seeds:
 #: 0.27 rad rms over 17 losses).
 ANGLE3_SD_RAD = 0.3
+#: Uncertainty of the order-3 imbalance level across a change of drum role [share of
+#: the level]: the order-3 templates of the two roles agree far less than order 1's (the
+#: tuning seeds' passes with no loss between them: 0.33-0.75 of the level, 0.51 rms).
+ROLE_CHANGE3_SD = 0.5
 #: Least fall of the two-order normalised residual for which one more lost pick
 #: explains a step better (:func:`_match`) [-].
 SPLIT_GAIN = 8.0
@@ -459,7 +463,7 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
                 obs3 = None
                 if x3 is not None:
                     late3 = x3[a + head.size // 2:head_end]
-                    sys3 = (st.role_change_sd * abs(level3)) ** 2 + st.healthy_sd ** 2 * first
+                    sys3 = (ROLE_CHANGE3_SD * abs(level3)) ** 2 + st.healthy_sd ** 2 * first
                     obs3 = (complex(late3.mean() - level3),
                             var3 * float(kappa(late3.size)) / late3.size + level3_var + sys3)
                 events += _events(drum, int(idx[a]), int(idx[det]), d, v, obs3, picks, lost,
