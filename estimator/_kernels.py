@@ -36,8 +36,8 @@ from numba import njit
 from model import measurement as _meas
 from model import plant as _plant
 
-__all__ = ["MAX_ROWS", "N_P", "compact_rows", "forces_from_state", "measurement_rows",
-           "model_jacobians", "run_backward", "run_filter", "transition"]
+__all__ = ["MAX_ROWS", "N_P", "compact_rows", "forces_from_state", "measurement_maps",
+           "measurement_rows", "model_jacobians", "run_backward", "run_filter", "transition"]
 
 N_P = 7
 N_ROW_KINDS = 18
@@ -162,53 +162,129 @@ def forces_from_state(x_f: np.ndarray, hf: np.ndarray, force_of: np.ndarray) -> 
 
 
 @_jit
-def small_mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A @ B`` for the small (7 x k) model matrices without a BLAS call."""
+def mm_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """``out = A @ B`` for the small (7 x k) model matrices without a BLAS call (zeros of
+    ``A`` skipped: the model Jacobians are sparse)."""
     n, k = A.shape
     m = B.shape[1]
-    out = np.zeros((n, m))
+    out[:, :] = 0.0
     for i in range(n):
         for t in range(k):
             a = A[i, t]
             if a != 0.0:
                 for j in range(m):
                     out[i, j] += a * B[t, j]
-    return out
 
 
 @_jit
-def vecmat(v: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """``v @ M`` for a short vector and a small matrix, without a BLAS call."""
-    out = np.zeros(M.shape[1])
-    for t in range(M.shape[0]):
-        a = v[t]
-        if a != 0.0:
-            for j in range(M.shape[1]):
-                out[j] += a * M[t, j]
-    return out
+def plant_maps(theta_p: np.ndarray, pv: np.ndarray, s_f: float, Minv: np.ndarray,
+               B: np.ndarray, G: np.ndarray) -> None:
+    r"""The state-independent part of the linearised plant at a step, in place:
+    :math:`M^{-1}`, :math:`B = M^{-1}\partial f_p/\partial y_f` and
+    :math:`G = M^{-1}\partial f_p/\partial u` (Eq. 4, 6; :math:`f_p`, Eq. 7, is linear in
+    :math:`y_f` and :math:`u`). One 7 x 7 inversion per step serves the measurement
+    update at the step and the transition that leaves it."""
+    Minv[:, :] = np.linalg.inv(_plant.mass_matrix(theta_p, pv))
+    _, dfdy, dfdu = _plant.rhs_jacobians(np.zeros(N_P), theta_p, pv, s_f, False)
+    mm_into(Minv, dfdy, B)
+    mm_into(Minv, dfdu, G)
 
 
 @_jit
-def dot(a: np.ndarray, b: np.ndarray) -> float:
-    acc = 0.0
-    for i in range(a.shape[0]):
-        acc += a[i] * b[i]
-    return acc
+def plant_drift(x_p: np.ndarray, theta_p: np.ndarray, pv: np.ndarray, s_f: float,
+                u: np.ndarray, Minv: np.ndarray, A: np.ndarray, f0: np.ndarray) -> None:
+    r"""The state-dependent part, in place: :math:`A = M^{-1}\partial f_p/\partial x_p` at
+    ``x_p`` and the force-free accelerations :math:`f_0 = M^{-1} f_p(x_p, 0, u)`."""
+    dfdx, _, _ = _plant.rhs_jacobians(x_p, theta_p, pv, s_f, False)
+    f = _plant.rhs(x_p, np.zeros(8), u, theta_p, pv, s_f, False)
+    mm_into(Minv, dfdx, A)
+    for i in range(N_P):
+        acc = 0.0
+        for j in range(N_P):
+            acc += Minv[i, j] * f[j]
+        f0[i] = acc
 
 
 @_jit
 def model_jacobians(x_p: np.ndarray, theta_p: np.ndarray, pv: np.ndarray, s_f: float,
                     u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(A, B, G, f0)`` of the paper's model with one 7x7 inversion: the Jacobians of
-    :math:`M^{-1} f_p` and the force-free accelerations :math:`M^{-1} f_p(x_p, 0, u)`."""
-    Minv = np.linalg.inv(_plant.mass_matrix(theta_p, pv))
-    dfdx, dfdy, dfdu = _plant.rhs_jacobians(x_p, theta_p, pv, s_f, False)
-    f = _plant.rhs(x_p, np.zeros(8), u, theta_p, pv, s_f, False)
-    f0 = np.zeros(N_P)
+    """``(A, B, G, f0)`` of the paper's model (:func:`plant_maps`, :func:`plant_drift`)."""
+    Minv = np.empty((N_P, N_P))
+    A = np.empty((N_P, N_P))
+    B = np.empty((N_P, 8))
+    G = np.empty((N_P, 6))
+    f0 = np.empty(N_P)
+    plant_maps(theta_p, pv, s_f, Minv, B, G)
+    plant_drift(x_p, theta_p, pv, s_f, u, Minv, A, f0)
+    return A, B, G, f0
+
+
+@_jit
+def discretise(x_p: np.ndarray, x_f: np.ndarray, A: np.ndarray, B: np.ndarray,
+               f0: np.ndarray, theta: np.ndarray, omega: np.ndarray, dt: float,
+               force_of: np.ndarray, order_of: np.ndarray, kind_of: np.ndarray,
+               drum_of: np.ndarray, q_f: np.ndarray, Qc_p: np.ndarray,
+               x_next: np.ndarray, Phi_pp: np.ndarray, Phi_pf: np.ndarray, Q_pp: np.ndarray,
+               Q_pf: np.ndarray, Bt: np.ndarray, jf: np.ndarray, hf: np.ndarray,
+               Adt: np.ndarray, Bf: np.ndarray, Jf: np.ndarray, M: np.ndarray) -> None:
+    r"""Discretised augmented model over one step (physical units), in place.
+
+    Fills ``x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf`` (:func:`transition` describes
+    them) from the plant's linearisation ``A, B, f0`` at the step; ``hf, Adt, Bf, Jf,
+    M`` are scratch.
+    """
+    n_f = x_f.shape[0]
+    compact_rows(theta, omega, dt, force_of, order_of, kind_of, drum_of, hf, jf)
+    # jf = J(dt); hf is reused for the basis at mid-step (its J(dt/2) is not needed)
+    compact_rows(theta, omega, 0.5 * dt, force_of, order_of, kind_of, drum_of, hf, Jf[0])
+    for i in range(N_P):
+        for s in range(n_f):
+            b = B[i, force_of[s]]
+            Bf[i, s] = b * hf[s]        # B H_f at mid-step
+            Jf[i, s] = b * jf[s]        # B J(dt)
     for i in range(N_P):
         for j in range(N_P):
-            f0[i] += Minv[i, j] * f[j]
-    return small_mm(Minv, dfdx), small_mm(Minv, dfdy), small_mm(Minv, dfdu), f0
+            Adt[i, j] = A[i, j] * dt
+    mm_into(Adt, Adt, M[:, :N_P])
+    for i in range(N_P):
+        for j in range(N_P):
+            Phi_pp[i, j] = ((1.0 if i == j else 0.0) + Adt[i, j]) + 0.5 * M[i, j]
+    mm_into(Adt, Jf, M)
+    for i in range(N_P):
+        for s in range(n_f):
+            Phi_pf[i, s] = Jf[i, s] + 0.5 * M[i, s]
+    mm_into(Adt, B, M[:, :8])
+    for i in range(N_P):
+        for j in range(8):
+            Bt[i, j] = B[i, j] + 0.5 * M[i, j]
+    for i in range(N_P):
+        acc = 0.0
+        for t in range(N_P):
+            a = Adt[i, t]
+            if a != 0.0:
+                acc += a * f0[t]
+        x_next[i] = (x_p[i] + dt * f0[i]) + 0.5 * dt * acc
+        acc = 0.0
+        for s in range(n_f):
+            acc += Jf[i, s] * x_f[s]
+        x_next[i] += acc
+    c_pf = 0.5 * dt * dt
+    c_pp = dt ** 3 / 3.0
+    for i in range(N_P):
+        for s in range(n_f):
+            Q_pf[i, s] = Bf[i, s] * (q_f[s] * c_pf)
+    # Q_pp = Qc_p dt + (B_f q_f) B_f^T dt^3 / 3, the 7 x 7 products as independent sums
+    for i in range(N_P):
+        for j in range(N_P):
+            M[i, j] = 0.0
+        for s in range(n_f):
+            a = Bf[i, s] * q_f[s]
+            if a != 0.0:
+                for j in range(N_P):
+                    M[i, j] += a * Bf[j, s]
+    for i in range(N_P):
+        for j in range(N_P):
+            Q_pp[i, j] = Qc_p[i, j] * dt + M[i, j] * c_pp
 
 
 @_jit
@@ -229,34 +305,23 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
     Van Loan's integrals for this structure, with :math:`B_f(s) = B H_f(s)`:
     :math:`Q_{ff} = q_f dt`, :math:`Q_{pf} \approx B_f(dt/2) q_f dt^2/2`,
     :math:`Q_{pp} \approx Q_{c,p} dt + B_f q_f B_f^T dt^3/3`.
+
+    The compiled filter calls :func:`discretise` on preallocated arrays instead; this
+    allocating form serves the reference engine.
     """
     n_f = x_f.shape[0]
     A, B, _, f0 = model_jacobians(x_p, theta_p, pv, s_f, u_mid)
-    hf = np.empty(n_f)
+    x_next = np.empty(N_P)
+    Phi_pp = np.empty((N_P, N_P))
+    Phi_pf = np.empty((N_P, n_f))
+    Q_pp = np.empty((N_P, N_P))
+    Q_pf = np.empty((N_P, n_f))
+    Bt = np.empty((N_P, 8))
     jf = np.empty(n_f)
-    compact_rows(theta, omega, dt, force_of, order_of, kind_of, drum_of, hf, jf)
-    hm = np.empty(n_f)
-    jm = np.empty(n_f)
-    compact_rows(theta, omega, 0.5 * dt, force_of, order_of, kind_of, drum_of, hm, jm)
-    Bf = np.empty((N_P, n_f))   # B H_f at mid-step
-    Jf = np.empty((N_P, n_f))   # B J(dt)
-    for i in range(N_P):
-        for s in range(n_f):
-            b = B[i, force_of[s]]
-            Bf[i, s] = b * hm[s]
-            Jf[i, s] = b * jf[s]
-    Adt = A * dt
-    Phi_pp = np.eye(N_P) + Adt + 0.5 * small_mm(Adt, Adt)
-    Phi_pf = Jf + 0.5 * small_mm(Adt, Jf)
-    Bt = B + 0.5 * small_mm(Adt, B)
-    x_next = x_p + dt * f0 + 0.5 * dt * (small_mm(Adt, f0.reshape(N_P, 1))[:, 0])
-    for i in range(N_P):
-        acc = 0.0
-        for s in range(n_f):
-            acc += Jf[i, s] * x_f[s]
-        x_next[i] += acc
-    Q_pf = Bf * (q_f * (0.5 * dt * dt))
-    Q_pp = Qc_p * dt + small_mm(Bf * q_f, Bf.T.copy()) * (dt ** 3 / 3.0)
+    discretise(x_p, x_f, A, B, f0, theta, omega, dt, force_of, order_of, kind_of, drum_of,
+               q_f, Qc_p, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf, np.empty(n_f),
+               np.empty((N_P, N_P)), np.empty((N_P, n_f)), np.empty((N_P, n_f)),
+               np.empty((N_P, max(n_f, 8))))
     return x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf
 
 
@@ -264,7 +329,8 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
 def predict(xs: np.ndarray, P: np.ndarray, d: np.ndarray, x_next: np.ndarray,
             Phi_pp: np.ndarray, Phi_pf: np.ndarray, Q_pp: np.ndarray, Q_pf: np.ndarray,
             q_f: np.ndarray, dt: float, Bt: np.ndarray, jf: np.ndarray,
-            force_of: np.ndarray) -> np.ndarray:
+            force_of: np.ndarray, top: np.ndarray, JP: np.ndarray, rows: np.ndarray,
+            pp: np.ndarray) -> None:
     r"""Structured covariance prediction :math:`P \leftarrow \Phi P \Phi^T + Q` in scaled
     coordinates, in place on the full ``P`` (n, n).
 
@@ -275,64 +341,56 @@ def predict(xs: np.ndarray, P: np.ndarray, d: np.ndarray, x_next: np.ndarray,
     force's states share a column of ``Bt``: :func:`transition`), so
     :math:`\Phi_{pf} P_{f:} = B_t (J P_{f:})` with :math:`J P_{f:}` an (8, n) sum over
     each force's states: about :math:`(n_f + 7 \cdot 15) n` multiply-adds instead of
-    the :math:`14 n^2` of two dense products. Returns the scaled top rows
-    :math:`\Phi_{top}` (7, n) for the smoother.
+    the :math:`14 n^2` of two dense products. Fills ``top`` (7, n) with the scaled
+    :math:`\Phi_{top}` (the smoother keeps it); ``JP`` (8, n), ``rows`` (7, n) and
+    ``pp`` (7, 7) are scratch. ``P`` stays exactly symmetric.
     """
     n = P.shape[0]
     n_f = n - N_P
-    dp = d[:N_P]
-    df = d[N_P:]
-    top = np.empty((N_P, n))
     for i in range(N_P):
         for j in range(N_P):
-            top[i, j] = Phi_pp[i, j] * dp[j] / dp[i]
+            top[i, j] = Phi_pp[i, j] * d[j] / d[i]
         for j in range(n_f):
-            top[i, N_P + j] = Phi_pf[i, j] * df[j] / dp[i]
+            top[i, N_P + j] = Phi_pf[i, j] * d[N_P + j] / d[i]
     # JP[j, :] = sum over the states s of force j of jf[s] df[s] P[7 + s, :]
-    JP = np.zeros((8, n))
+    JP[:, :] = 0.0
     for s in range(n_f):
-        g = jf[s] * df[s]
+        g = jf[s] * d[N_P + s]
         j = force_of[s]
-        row = P[N_P + s]
         for c in range(n):
-            JP[j, c] += g * row[c]
-    rows = np.zeros((N_P, n))
+            JP[j, c] += g * P[N_P + s, c]
+    rows[:, :] = 0.0
     for i in range(N_P):
         for t in range(N_P):
             a = top[i, t]
-            row = P[t]
             for c in range(n):
-                rows[i, c] += a * row[c]
+                rows[i, c] += a * P[t, c]
         for j in range(8):
-            b = Bt[i, j] / dp[i]
+            b = Bt[i, j] / d[i]
             if b != 0.0:
                 for c in range(n):
                     rows[i, c] += b * JP[j, c]
-    # the plant block: rows @ top.T (7 x 7), symmetrised, plus Q
-    pp = np.zeros((N_P, N_P))
+    # the plant block: rows @ top.T (7 x 7; seven sums side by side), symmetrised, plus Q
+    pp[:, :] = 0.0
     for i in range(N_P):
-        for j in range(N_P):
-            acc = 0.0
-            for c in range(n):
-                acc += rows[i, c] * top[j, c]
-            pp[i, j] = acc
+        for c in range(n):
+            a = rows[i, c]
+            for j in range(N_P):
+                pp[i, j] += a * top[j, c]
     for i in range(N_P):
-        for j in range(N_P):
-            P[i, j] = 0.5 * (pp[i, j] + pp[j, i]) + Q_pp[i, j] / (dp[i] * dp[j])
+        for j in range(i + 1):
+            v = 0.5 * (pp[i, j] + pp[j, i]) + Q_pp[i, j] / (d[i] * d[j])
+            P[i, j] = v
+            P[j, i] = v
     for i in range(N_P):
         for j in range(n_f):
-            v = rows[i, N_P + j] + Q_pf[i, j] / (dp[i] * df[j])
+            v = rows[i, N_P + j] + Q_pf[i, j] / (d[i] * d[N_P + j])
             P[i, N_P + j] = v
             P[N_P + j, i] = v
     for s in range(n_f):
-        P[N_P + s, N_P + s] += q_f[s] * dt / (df[s] * df[s])
-    xs[:N_P] = x_next / dp
-    return top
-
-
-@_jit
-def chol_lower(S: np.ndarray) -> np.ndarray:
-    return np.linalg.cholesky(S)
+        P[N_P + s, N_P + s] += q_f[s] * dt / (d[N_P + s] * d[N_P + s])
+    for i in range(N_P):
+        xs[i] = x_next[i] / d[i]
 
 
 @_jit
@@ -373,12 +431,10 @@ def repair_covariance(P: np.ndarray) -> bool:
 
 
 @_jit
-def solve_lower(L: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``L^-1 B`` for lower-triangular ``L`` (m, m) and ``B`` (m, k), by forward
-    substitution (explicit loops: no temporaries)."""
-    m = L.shape[0]
-    k = B.shape[1]
-    X = B.copy()
+def solve_lower_rows(L: np.ndarray, X: np.ndarray, m: int) -> None:
+    """``X[:m] <- L^-1 X[:m]`` for lower-triangular ``L`` (m, m), by forward substitution
+    on whole rows (each step an axpy over the columns)."""
+    k = X.shape[1]
     for i in range(m):
         for j in range(i):
             lij = L[i, j]
@@ -388,26 +444,92 @@ def solve_lower(L: np.ndarray, B: np.ndarray) -> np.ndarray:
         inv = 1.0 / L[i, i]
         for c in range(k):
             X[i, c] *= inv
-    return X
 
 
 @_jit
-def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float,
-                     u_k: np.ndarray, u_rate: np.ndarray, theta: np.ndarray,
-                     omega: np.ndarray, pv: np.ndarray, force_of: np.ndarray,
+def solve_lower_vec(L: np.ndarray, v: np.ndarray, a: int, b: int, out: np.ndarray) -> float:
+    """``out[:b-a] = L^-1 v[a:b]`` by forward substitution; returns its squared norm."""
+    nis = 0.0
+    for i in range(b - a):
+        acc = v[a + i]
+        for j in range(i):
+            acc -= L[i, j] * out[j]
+        out[i] = acc / L[i, i]
+        nis += out[i] * out[i]
+    return nis
+
+
+@_jit
+def downdate(P: np.ndarray, WT: np.ndarray, m: int) -> None:
+    r""":math:`P \leftarrow P - W W^T` for ``WT`` :math:`= W^T` (m, n), in place.
+
+    Four rank-one terms at a time, row by row (each an axpy over a row of ``P``). Entry
+    ``(r, c)`` and ``(c, r)`` sum the same products in the same order, so a symmetric
+    ``P`` stays exactly symmetric: no symmetrising pass.
+    """
+    n = P.shape[0]
+    for r in range(n):
+        t = 0
+        while t + 4 <= m:
+            w0, w1, w2, w3 = WT[t, r], WT[t + 1, r], WT[t + 2, r], WT[t + 3, r]
+            for c in range(n):
+                P[r, c] -= ((w0 * WT[t, c] + w1 * WT[t + 1, c])
+                            + (w2 * WT[t + 2, c] + w3 * WT[t + 3, c]))
+            t += 4
+        while t < m:
+            w0 = WT[t, r]
+            for c in range(n):
+                P[r, c] -= w0 * WT[t, c]
+            t += 1
+
+
+@_jit
+def measurement_maps(x_p: np.ndarray, theta_p: np.ndarray, pv: np.ndarray, s_f: float,
+                     A: np.ndarray, B: np.ndarray, G: np.ndarray, f0: np.ndarray) -> tuple[
+                         np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                         np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                         np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                         np.ndarray]:
+    r"""Everything :func:`measurement_rows` needs at a step, computed once per step.
+
+    ``A, B, G, f0`` are the plant's linearisation at the (prior) state; the measurement
+    maps are Eq. (22) ``Hx``, Eq. (24) ``D_y, D_u`` and Eq. (26)-(32) ``C, q, dq``. The
+    velocity and accelerometer rows need ``Hx`` and ``C`` times ``A, B, G``: those
+    products are formed here, not per channel. Returns ``(A, B, G, f0, Hx, HxA, HxB,
+    HxG, D_y, D_u, C, CA, CB, CG, q, dq)``.
+    """
+    Hx = _meas.h_x_jacobian(theta_p)
+    D_y, D_u = _meas.h_eps_jacobians(theta_p, pv, s_f)
+    C, q, dq = _meas.accel_map(x_p, theta_p, pv)
+    HxA = np.empty((N_P, N_P))
+    HxB = np.empty((N_P, 8))
+    HxG = np.empty((N_P, 6))
+    CA = np.empty((8, N_P))
+    CB = np.empty((8, 8))
+    CG = np.empty((8, 6))
+    mm_into(Hx, A, HxA)
+    mm_into(Hx, B, HxB)
+    mm_into(Hx, G, HxG)
+    mm_into(C, A, CA)
+    mm_into(C, B, CB)
+    mm_into(C, G, CG)
+    return A, B, G, f0, Hx, HxA, HxB, HxG, D_y, D_u, C, CA, CB, CG, q, dq
+
+
+@_jit
+def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, u_k: np.ndarray, u_rate: np.ndarray,
+                     theta: np.ndarray, omega: np.ndarray, force_of: np.ndarray,
                      order_of: np.ndarray, kind_of: np.ndarray, drum_of: np.ndarray,
                      kinds: np.ndarray, n_kinds: int, taus: np.ndarray, n_s: int,
-                     strain_gain: np.ndarray, A: np.ndarray, B: np.ndarray, G: np.ndarray,
-                     f0_k: np.ndarray,
-                     Hx: np.ndarray, D_y: np.ndarray, D_u: np.ndarray, C: np.ndarray,
-                     q: np.ndarray, dq: np.ndarray,
+                     strain_gain: np.ndarray, maps: tuple[np.ndarray, ...],
+                     hbar: np.ndarray, jbar: np.ndarray,
                      Hrow: np.ndarray, hpred: np.ndarray, Jrow: np.ndarray,
                      Frow: np.ndarray) -> None:
     r"""Averaged measurement rows of one channel group in a step (physical units).
 
     ``kinds[:n_kinds]`` are row kinds (indices into MEASUREMENT_NAMES), ``taus[:n_s]``
-    the sample offsets from the step time. ``A, B, G`` are the plant Jacobians and
-    ``Hx, D_y, D_u, C, q, dq`` the measurement maps at the step (computed once per step).
+    the sample offsets from the step time, ``maps`` the step's linearisation
+    (:func:`measurement_maps`); ``hbar, jbar`` (n_f) are scratch.
     Fills ``Hrow[:n_kinds, :]`` with :math:`\partial h/\partial x` and ``hpred[:n_kinds]``
     with :math:`h(x)`, both averaged over the samples, and ``Jrow[:n_kinds, :]`` with
     :math:`\partial h/\partial u`: the known inputs are measured with noise, which the
@@ -418,61 +540,95 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f:
     strain units: the
     force-equivalent of Eq. (24) divided by the gain ``K_eps``.
     """
+    _, B, G, f0_k, Hx, HxA, HxB, HxG, D_y, D_u, C, CA, CB, CG, q, dq = maps
     n_f = x_f.shape[0]
-    hbar = np.empty(n_f)
-    jbar = np.empty(n_f)
     tbar = averaged_rows(theta, omega, taus, n_s, force_of, order_of, kind_of, drum_of,
                          hbar, jbar)
-    u = u_k + tbar * u_rate          # known inputs at the samples' mean time
-    # force-free accelerations at u (linear in u): f0(u_k) + tbar G u_rate
+    # force-free accelerations at the inputs at the samples' mean time (linear in u):
+    # f0(u_k) + tbar G u_rate
     f0 = f0_k.copy()
     for i in range(N_P):
         for c in range(6):
             f0[i] += tbar * G[i, c] * u_rate[c]
     y_bar = forces_from_state(x_f, hbar, force_of)
-    By = vecmat(y_bar, B.T.copy())          # B @ y_bar
+    By = np.zeros(N_P)                      # B @ y_bar
+    for t in range(8):
+        a = y_bar[t]
+        if a != 0.0:
+            for i in range(N_P):
+                By[i] += a * B[i, t]
     for r in range(n_kinds):
         kind = kinds[r]
-        Hrow[r, :] = 0.0
-        Jrow[r, :] = 0.0
-        Frow[r, :] = 0.0
         if kind < 7:
-            hx = Hx[kind]
             # velocity at the samples: x_p + tau f0 + B J(tau) x_f (averaged)
-            hA = vecmat(hx, A)
-            hB = vecmat(hx, B)
-            pred = dot(hx, x_p) + tbar * dot(hx, f0)
+            pred = 0.0
+            acc = 0.0
+            for c in range(N_P):
+                pred += Hx[kind, c] * x_p[c]
+                acc += Hx[kind, c] * f0[c]
+            pred += tbar * acc
             for s in range(n_f):
-                v = hB[force_of[s]] * jbar[s]
+                v = HxB[kind, force_of[s]] * jbar[s]
                 Hrow[r, N_P + s] = v
                 pred += v * x_f[s]
             for c in range(N_P):
-                Hrow[r, c] = hx[c] + tbar * hA[c]
+                Hrow[r, c] = Hx[kind, c] + tbar * HxA[kind, c]
             hpred[r] = pred
-            Jrow[r, :] = tbar * vecmat(hx, G)
-            Frow[r, :] = tbar * hB
+            for c in range(6):
+                Jrow[r, c] = tbar * HxG[kind, c]
+            for c in range(8):
+                Frow[r, c] = tbar * HxB[kind, c]
         elif kind < 10:
             k = kind - 7
             g = strain_gain[k]
+            for c in range(N_P):
+                Hrow[r, c] = 0.0
             for s in range(n_f):
                 Hrow[r, N_P + s] = D_y[k, force_of[s]] * hbar[s] / g
-            hpred[r] = (dot(D_y[k], y_bar) + dot(D_u[k], u)) / g
+            pred = 0.0
+            for c in range(8):
+                pred += D_y[k, c] * y_bar[c]
+            acc = 0.0
+            for c in range(6):
+                acc += D_u[k, c] * (u_k[c] + tbar * u_rate[c])
+            hpred[r] = (pred + acc) / g
             for c in range(6):
                 Jrow[r, c] = D_u[k, c] / g
             for c in range(8):
                 Frow[r, c] = D_y[k, c] / g
         else:
             k = kind - 10
-            ck = C[k]
-            cB = vecmat(ck, B)
-            cA = vecmat(ck, A)
             for c in range(N_P):
-                Hrow[r, c] = cA[c] + dq[k, c]
+                Hrow[r, c] = CA[k, c] + dq[k, c]
             for s in range(n_f):
-                Hrow[r, N_P + s] = cB[force_of[s]] * hbar[s]
-            hpred[r] = dot(ck, f0) + dot(ck, By) + q[k]
-            Jrow[r, :] = vecmat(ck, G)
-            Frow[r, :] = cB
+                Hrow[r, N_P + s] = CB[k, force_of[s]] * hbar[s]
+            pred = 0.0
+            acc = 0.0
+            for c in range(N_P):
+                pred += C[k, c] * f0[c]
+                acc += C[k, c] * By[c]
+            hpred[r] = pred + acc + q[k]
+            for c in range(6):
+                Jrow[r, c] = CG[k, c]
+            for c in range(8):
+                Frow[r, c] = CB[k, c]
+
+
+@_jit
+def innovation_cov(H: np.ndarray, HP: np.ndarray, JU: np.ndarray, JF: np.ndarray,
+                   m: int) -> np.ndarray:
+    r""":math:`S = H P H^T + J_u J_u^T + J_f J_f^T + I` (whitened rows) from ``HP`` = H P."""
+    S = np.dot(HP[:m], H[:m].T)
+    for r in range(m):
+        for c in range(m):
+            acc = 0.0
+            for t in range(JU.shape[1]):
+                acc += JU[r, t] * JU[c, t]
+            for t in range(JF.shape[1]):
+                acc += JF[r, t] * JF[c, t]
+            S[r, c] += acc
+        S[r, r] += 1.0
+    return S
 
 
 @_jit
@@ -492,17 +648,25 @@ def run_filter(
     store: bool, st_x: np.ndarray, st_P: np.ndarray, st_top: np.ndarray, st_W: np.ndarray,
     st_Hw: np.ndarray, st_e: np.ndarray, st_m: np.ndarray, st_hf: np.ndarray,
 ) -> None:
-    """Run the filter over steps ``[k0, k1)`` in place on ``(xs, P)``.
+    r"""Run the filter over steps ``[k0, k1)`` in place on ``(xs, P)``.
 
     On entry ``(xs, P)`` is the posterior at step ``k0 - 1`` (or, with ``first``, the
     prior at step ``k0``). Outputs (forces, 1-sigma, NIS, rows used, gated groups) are
     written at the step indices; with ``store`` the priors and update factors are kept
-    for the smoother.
+    for the smoother: ``st_W[j, :m]`` holds :math:`W^T = L^{-1} H P^-` and
+    ``st_Hw[j, :m]`` :math:`H_w = L^{-1} H` (m, n) (:func:`run_backward`).
+
+    Every array of the step loop is allocated here, once: allocation and array views
+    inside the loop (reference counting is atomic) cost as much as the algebra. The
+    update is :math:`HP^-` (one BLAS product, ``P`` symmetric), :math:`S`, its Cholesky
+    factor ``L``, :math:`W^T = L^{-1} H P^-` by forward substitution and
+    :math:`P \leftarrow P - W W^T` (:func:`downdate`).
     """
     n = P.shape[0]
     n_f = n - N_P
     m_max = MAX_ROWS
-    H = np.zeros((m_max, n))
+    H = np.zeros((m_max, n))        # whitened rows of the step ...
+    HP = np.zeros((m_max, n))       # ... times P, then W^T
     z = np.zeros(m_max)
     JU = np.zeros((m_max, 6))
     JF = np.zeros((m_max, 8))
@@ -510,46 +674,82 @@ def run_filter(
     hg = np.zeros(3)
     Jg = np.zeros((3, 6))
     Fg = np.zeros((3, 8))
+    Lg = np.zeros((3, 3))
+    eg = np.zeros(3)
     taus = np.zeros(64)
     zsum = np.zeros(3)
     hf = np.empty(n_f)
     jf = np.empty(n_f)
+    hbar = np.empty(n_f)
+    jbar = np.empty(n_f)
+    x_p = np.empty(N_P)
+    x_f = np.empty(n_f)
+    # the plant's linearisation (plant_maps, plant_drift) and the discretised model
+    Minv = np.empty((N_P, N_P))
+    A = np.empty((N_P, N_P))
+    B = np.empty((N_P, 8))
+    G = np.empty((N_P, 6))
+    f0 = np.empty(N_P)
+    x_next = np.empty(N_P)
+    Phi_pp = np.empty((N_P, N_P))
+    Phi_pf = np.empty((N_P, n_f))
+    Q_pp = np.empty((N_P, N_P))
+    Q_pf = np.empty((N_P, n_f))
+    Bt = np.empty((N_P, 8))
+    Adt = np.empty((N_P, N_P))
+    Bf = np.empty((N_P, n_f))
+    Jf = np.empty((N_P, n_f))
+    Mw = np.empty((N_P, max(n_f, 8)))
+    top = np.zeros((N_P, n))
+    JP = np.empty((8, n))
+    rows = np.empty((N_P, n))
+    pp = np.empty((N_P, N_P))
     grp_start = np.zeros(16, dtype=np.int64)
     grp_len = np.zeros(16, dtype=np.int64)
     grp_id = np.zeros(16, dtype=np.int64)
+    keep = np.ones(m_max, dtype=np.bool_)
     force_start = np.zeros(9, dtype=np.int64)   # the states of force j: [start_j, start_j+1)
     for s in range(n_f):
         force_start[force_of[s] + 1] = s + 1
     sq_u = np.sqrt(u_var)
     sq_f = np.sqrt(f_var)
-    top = np.zeros((N_P, n))
     for k in range(k0, k1):
-        top[:, :] = 0.0
-        for i in range(N_P):
-            top[i, i] = 1.0
-        if not (first and k == k0):
-            x_p = xs[:N_P] * d[:N_P]
-            x_f = xs[N_P:] * d[N_P:]
-            x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf_t = transition(
-                x_p, x_f, theta_p[k - 1], s_f[k - 1], u_mid[k - 1], drum_theta[k - 1],
-                drum_omega[k - 1], dt, pv, force_of, order_of, kind_of, drum_of, q_f, Qc_p)
-            top = predict(xs, P, d, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, q_f, dt, Bt, jf_t,
-                          force_of)
+        if first and k == k0:
+            top[:, :] = 0.0
+            for i in range(N_P):
+                top[i, i] = 1.0
+        else:
+            # The transition from step k - 1 (at k == 0 the index -1 is the slice's last
+            # step, as the engine has always passed it). Minv, B, G of step k - 1 are
+            # still those of the previous iteration's update, except at the first step.
+            if k == k0:
+                plant_maps(theta_p[k - 1], pv, s_f[k - 1], Minv, B, G)
+            for i in range(N_P):
+                x_p[i] = xs[i] * d[i]
+            for s in range(n_f):
+                x_f[s] = xs[N_P + s] * d[N_P + s]
+            plant_drift(x_p, theta_p[k - 1], pv, s_f[k - 1], u_mid[k - 1], Minv, A, f0)
+            discretise(x_p, x_f, A, B, f0, drum_theta[k - 1], drum_omega[k - 1], dt,
+                       force_of, order_of, kind_of, drum_of, q_f, Qc_p, x_next, Phi_pp,
+                       Phi_pf, Q_pp, Q_pf, Bt, jf, hf, Adt, Bf, Jf, Mw)
+            predict(xs, P, d, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, q_f, dt, Bt, jf,
+                    force_of, top, JP, rows, pp)
         if store:
             j = k - k0
             st_x[j] = xs
             st_P[j] = P
             st_top[j] = top
         # --- gather the averaged, whitened rows of every channel group of this step
-        x_p = xs[:N_P] * d[:N_P]
-        x_f = xs[N_P:] * d[N_P:]
+        for i in range(N_P):
+            x_p[i] = xs[i] * d[i]
+        for s in range(n_f):
+            x_f[s] = xs[N_P + s] * d[N_P + s]
+        plant_maps(theta_p[k], pv, s_f[k], Minv, B, G)
         m = 0
         n_groups = 0
         if step_ptr[k + 1] > step_ptr[k]:
-            A, B, G, f0_k = model_jacobians(x_p, theta_p[k], pv, s_f[k], u_k[k])
-            Hx = _meas.h_x_jacobian(theta_p[k])
-            D_y, D_u = _meas.h_eps_jacobians(theta_p[k], pv, s_f[k])
-            C, q, dq = _meas.accel_map(x_p, theta_p[k], pv)
+            plant_drift(x_p, theta_p[k], pv, s_f[k], u_k[k], Minv, A, f0)
+            maps = measurement_maps(x_p, theta_p[k], pv, s_f[k], A, B, G, f0)
         i = step_ptr[k]
         end = step_ptr[k + 1]
         while i < end:
@@ -566,10 +766,9 @@ def run_filter(
             nk = group_nk[g]
             if m + nk > m_max or n_groups >= grp_start.shape[0]:
                 continue
-            measurement_rows(x_p, x_f, theta_p[k], s_f[k], u_k[k], u_rate[k], drum_theta[k],
-                             drum_omega[k], pv, force_of, order_of, kind_of, drum_of,
-                             group_kinds[g], nk, taus, n_s, strain_gain, A, B, G, f0_k,
-                             Hx, D_y, D_u, C, q, dq, Hg, hg, Jg, Fg)
+            measurement_rows(x_p, x_f, u_k[k], u_rate[k], drum_theta[k], drum_omega[k],
+                             force_of, order_of, kind_of, drum_of, group_kinds[g], nk,
+                             taus, n_s, strain_gain, maps, hbar, jbar, Hg, hg, Jg, Fg)
             m_group = m
             for r in range(nk):
                 kind = group_kinds[g, r]
@@ -592,31 +791,20 @@ def run_filter(
         out_gated[k] = 0
         m_used = 0
         if m > 0:
-            Hm = H[:m].copy()
-            PHt = P @ Hm.T.copy()                              # (n, m)
-            Ju = JU[:m].copy()
-            Jf_ = JF[:m].copy()
-            S = Hm @ PHt + Ju @ Ju.T.copy() + Jf_ @ Jf_.T.copy()
-            for r in range(m):
-                S[r, r] += 1.0
+            np.dot(H[:m], P, HP[:m])                # (m, n) = H P = (P H^T)^T
+            S = innovation_cov(H, HP, JU, JF, m)
             # --- outlier gating per channel group on the normalised innovation
-            keep = np.ones(m, dtype=np.bool_)
+            keep[:m] = True
             n_keep = m
             damaged = False
             rescale = False
             for gi in range(n_groups):
                 a = grp_start[gi]
                 b = a + grp_len[gi]
-                Sg = S[a:b, a:b].copy()
-                vg = z[a:b].copy()
-                Lg = np.zeros((b - a, b - a))
-                if not cholesky_ok(Sg, Lg):
+                if not cholesky_ok(S[a:b, a:b], Lg[: b - a, : b - a]):
                     damaged = True
                     break
-                eg = solve_lower(Lg, vg.reshape(b - a, 1))
-                nis_g = 0.0
-                for r in range(b - a):
-                    nis_g += eg[r, 0] * eg[r, 0]
+                nis_g = solve_lower_vec(Lg, z, a, b, eg)
                 gid = grp_id[gi]
                 if nis_g > gate[b - a] and gate_run[gid] < max_gated:
                     # an outlier: skip this channel's update
@@ -634,27 +822,25 @@ def run_filter(
                     for r in range(a, b):
                         z[r] *= c
                         for col in range(n):
-                            Hm[r, col] *= c
-                        for col in range(PHt.shape[0]):
-                            PHt[col, r] *= c
+                            H[r, col] *= c
+                            HP[r, col] *= c
                     rescale = True
                     out_gated[k] |= 1 << (gid + 16)
                 else:
                     gate_run[gid] = 0
             if rescale and not damaged:
-                S = Hm @ PHt + Ju @ Ju.T.copy() + Jf_ @ Jf_.T.copy()
-                for r in range(m):
-                    S[r, r] += 1.0
+                S = innovation_cov(H, HP, JU, JF, m)
             if n_keep > 0 and not damaged:
                 if n_keep < m:
-                    idx = np.nonzero(keep)[0]
+                    # drop the gated rows: move the kept ones to the front
+                    idx = np.nonzero(keep[:m])[0]
                     S = S[idx][:, idx].copy()
-                    PHt = PHt[:, idx].copy()
-                    zz = z[idx].copy()
-                    Hk = Hm[idx, :].copy()
-                else:
-                    zz = z[:m].copy()
-                    Hk = Hm.copy()
+                    for r in range(n_keep):
+                        src = idx[r]
+                        z[r] = z[src]
+                        for col in range(n):
+                            H[r, col] = H[src, col]
+                            HP[r, col] = HP[src, col]
                 m_used = n_keep
                 L = np.zeros((m_used, m_used))
                 damaged = not cholesky_ok(S, L)
@@ -667,23 +853,19 @@ def run_filter(
                     out_m[k] = -1      # diverged: the engine raises DivergedError
                     return
             elif m_used > 0:
-                Linv = solve_lower(L, np.eye(m_used))          # (m, m), cheap: m is small
-                e = Linv @ zz
-                WT = Linv @ PHt.T.copy()                        # (m, n) = L^-1 H P
-                W = WT.T.copy()                                 # (n, m)
-                xs += W @ e
-                P -= W @ WT
-                for r in range(n):      # keep P symmetric to rounding
-                    for c in range(r):
-                        v = 0.5 * (P[r, c] + P[c, r])
-                        P[r, c] = v
-                        P[c, r] = v
-                out_nis[k] = e @ e
+                e = np.empty(m_used)
+                out_nis[k] = solve_lower_vec(L, z, 0, m_used, e)     # e = L^-1 z
+                solve_lower_rows(L, HP, m_used)                      # W^T = L^-1 H P
+                for t in range(m_used):
+                    for c in range(n):
+                        xs[c] += HP[t, c] * e[t]
+                downdate(P, HP, m_used)
                 if store:
                     j = k - k0
                     st_e[j, :m_used] = e
-                    st_W[j, :, :m_used] = W
-                    st_Hw[j, :m_used, :] = Linv @ Hk
+                    st_W[j, :m_used, :] = HP[:m_used]
+                    solve_lower_rows(L, H, m_used)                   # H_w = L^-1 H
+                    st_Hw[j, :m_used, :] = H[:m_used]
         if store:
             st_m[k - k0] = m_used
         out_m[k] = m_used
@@ -695,9 +877,10 @@ def run_filter(
                      drum_of, hf, jf)
         if store:
             st_hf[k - k0] = hf
-        x_f = xs[N_P:] * d[N_P:]
-        y = forces_from_state(x_f, hf, force_of)
-        out_y[k] = y
+        for jf_ in range(8):
+            out_y[k, jf_] = 0.0
+        for s in range(n_f):
+            out_y[k, force_of[s]] += hf[s] * (xs[N_P + s] * d[N_P + s])
         for jf_ in range(8):
             acc = 0.0
             a = force_start[jf_]
@@ -731,60 +914,106 @@ def run_backward(
         \quad \hat\lambda \leftarrow \Phi^T\tilde\lambda,\quad
         \hat\Lambda \leftarrow \Phi^T \tilde\Lambda \Phi.
 
+    ``st_W[j, :m]`` holds :math:`W^T` and ``st_Hw[j, :m]`` :math:`H_w` (m, n)
+    (:func:`run_filter`). Both symmetric updates of ``Lam`` are written as
+    :math:`\Lambda + X + X^T` with one product :math:`X`, entry ``(r, c)`` and ``(c, r)``
+    from the same sum: ``Lam`` stays exactly symmetric.
+
     References: Bierman, *Factorization Methods for Discrete Sequential Estimation*
     (1977), ch. X; Simon, *Optimal State Estimation* (2006), Sec. 9.4.
     """
     n = lam.shape[0]
     n_f = n - N_P
+    force_start = np.zeros(9, dtype=np.int64)   # the states of force j: [start_j, start_j+1)
+    for s in range(n_f):
+        force_start[force_of[s] + 1] = s + 1
+    lam_t = np.empty(n)
+    u = np.empty(MAX_ROWS)
+    h = np.empty(n_f)
+    Ph = np.empty((n, 8))
+    E = np.empty((N_P, n))
+    R = np.empty((N_P, n))
     for j in range(n_steps - 1, -1, -1):
         m = st_m[j]
+        lam_t[:] = lam
         if m > 0:
-            Hw = st_Hw[j, :m, :].copy()
-            W = st_W[j, :, :m].copy()
-            e = st_e[j, :m].copy()
-            lam_t = Hw.T @ e + lam - Hw.T @ (W.T @ lam)
-            # Lam~ = Lam + Hw^T Hw - Hw^T V^T - V Hw + Hw^T (W^T Lam W) Hw,  V = Lam W,
-            #      = Lam + Hw^T Z - V Hw  with  Z = (I + W^T Lam W) Hw - V^T
-            # (two n^2 m products instead of four)
-            V = Lam @ W                          # (n, m)
-            WLW = W.T @ V                        # (m, m)
+            WT = st_W[j][:m]          # C-contiguous views: BLAS without copies
+            Hw = st_Hw[j][:m]
+            # lam~ = lam + H_w^T (e - W^T lam)
+            for t in range(m):
+                acc = st_e[j, t]
+                for c in range(n):
+                    acc -= WT[t, c] * lam[c]
+                u[t] = acc
+            for t in range(m):
+                for c in range(n):
+                    lam_t[c] += Hw[t, c] * u[t]
+            # Lam~ = Lam - (Y H_w + (Y H_w)^T) with V = Lam W, M = I + W^T V and
+            # Y = V - H_w^T M / 2: expands to Lam - V H_w - H_w^T V^T + H_w^T M H_w, the
+            # quadratic form above; two n^2 m products instead of three
+            V = np.dot(Lam, WT.T)                    # (n, m)
+            M = np.dot(WT, V)                        # (m, m)
             for r in range(m):
-                WLW[r, r] += 1.0
-            Z = WLW @ Hw - V.T.copy()            # (m, n)
-            Lam_t = Lam + Hw.T @ Z - V @ Hw
-        else:
-            lam_t = lam.copy()
-            Lam_t = Lam.copy()
-        Lam_t = 0.5 * (Lam_t + Lam_t.T)
+                M[r, r] += 1.0
+            Y = V - 0.5 * np.dot(Hw.T, M)            # (n, m)
+            X = np.dot(Y, Hw)                        # (n, n)
+            for r in range(n):
+                for c in range(r + 1):
+                    v = Lam[r, c] - (X[r, c] + X[c, r])
+                    Lam[r, c] = v
+                    Lam[c, r] = v
+        # Lam now holds Lam~
         P = st_P[j]
-        xs_s = st_x[j] + P @ lam_t
+        xs_s = st_x[j] + np.dot(P, lam_t)
         hf = st_hf[j]
-        y = np.zeros(8)
+        for jf_ in range(8):
+            out_y[k0 + j, jf_] = 0.0
         for s in range(n_f):
-            y[force_of[s]] += hf[s] * xs_s[N_P + s] * d[N_P + s]
-        out_y[k0 + j] = y
-        # sigma^2 = h P h - (P h)^T Lam_t (P h), h the force's output row (scaled);
-        # all eight at once: Hout (n, 8) holds the rows
-        Hout = np.zeros((n, 8))
+            out_y[k0 + j, force_of[s]] += hf[s] * xs_s[N_P + s] * d[N_P + s]
+        # sigma^2 = h P h - (P h)^T Lam~ (P h), h the force's output row (scaled), all
+        # eight at once: the columns of P h sum the force's states' columns of P
         for s in range(n_f):
-            Hout[N_P + s, force_of[s]] = hf[s] * d[N_P + s]
-        Ph = P @ Hout                            # (n, 8)
-        LPh = Lam_t @ Ph                         # (n, 8)
+            h[s] = hf[s] * d[N_P + s]
+        for r in range(n):
+            for jf_ in range(8):
+                acc = 0.0
+                for s in range(force_start[jf_], force_start[jf_ + 1]):
+                    acc += P[r, N_P + s] * h[s]
+                Ph[r, jf_] = acc
+        LPh = np.dot(Lam, Ph)                        # (n, 8)
         for jf_ in range(8):
             var = 0.0
+            for s in range(force_start[jf_], force_start[jf_ + 1]):
+                var += h[s] * Ph[N_P + s, jf_]
             for r in range(n):
-                var += Hout[r, jf_] * Ph[r, jf_] - Ph[r, jf_] * LPh[r, jf_]
+                var -= Ph[r, jf_] * LPh[r, jf_]
             out_sig[k0 + j, jf_] = np.sqrt(max(var, 0.0))
-        # to the posterior of the previous step: Phi = [[top], [0, I]]
+        # to the posterior of the previous step: Phi = [[top], [0, I]] = I + [[E], [0]]
         top = st_top[j]
-        lp = lam_t[:N_P].copy()
         lam[:] = lam_t
-        lam += top.T.copy() @ lp
-        lam[:N_P] -= lp
-        # Phi^T Lam Phi with Phi = I + E, E = rows 0..6 of (top - I):
-        #   = Lam + E^T Lam + Lam E + E^T Lam E, E^T Lam = Et (n, 7) @ Lam[:7, :]
-        Et = top.T.copy()
         for i in range(N_P):
-            Et[i, i] -= 1.0
-        A1 = Et @ Lam_t[:N_P, :].copy()          # (n, n)
-        Lam[:, :] = Lam_t + A1 + A1.T + Et @ (Lam_t[:N_P, :N_P].copy() @ Et.T.copy())
+            lp = lam_t[i]
+            for c in range(n):
+                lam[c] += top[i, c] * lp
+            lam[i] -= lp
+        # Phi^T Lam Phi = Lam + E^T R + R^T E with R = Lam[:7, :] + Lam[:7, :7] E / 2
+        # (E^T Lam[:7, :] + Lam[:, :7] E + E^T Lam[:7, :7] E): one n^2 7 product
+        for i in range(N_P):
+            for c in range(n):
+                E[i, c] = top[i, c]
+            E[i, i] -= 1.0
+        for i in range(N_P):
+            for c in range(n):
+                R[i, c] = 0.0
+            for t in range(N_P):
+                a = 0.5 * Lam[i, t]
+                for c in range(n):
+                    R[i, c] += a * E[t, c]
+            for c in range(n):
+                R[i, c] += Lam[i, c]
+        X = np.dot(E.T, R)                           # (n, n)
+        for r in range(n):
+            for c in range(r + 1):
+                v = Lam[r, c] + (X[r, c] + X[c, r])
+                Lam[r, c] = v
+                Lam[c, r] = v

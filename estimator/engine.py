@@ -258,7 +258,7 @@ class Engine:
 def _empty_store(n: int, n_f: int, length: int = 1) -> dict[str, np.ndarray]:
     return {
         "x": np.zeros((length, n)), "P": np.zeros((length, n, n)),
-        "top": np.zeros((length, N_STATE, n)), "W": np.zeros((length, n, MAX_ROWS)),
+        "top": np.zeros((length, N_STATE, n)), "W": np.zeros((length, MAX_ROWS, n)),
         "Hw": np.zeros((length, MAX_ROWS, n)),
         "e": np.zeros((length, MAX_ROWS)), "m": np.zeros(length, dtype=np.int64),
         "hf": np.zeros((length, n_f)),

@@ -14,7 +14,6 @@ from collections.abc import Iterator
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from model import measurement as meas
 from model.plant import N_STATE
 
 from . import _kernels as K
@@ -39,6 +38,8 @@ class FilterpyEngine(Engine):
         Fg = np.zeros((3, 8))
         hf = np.empty(n_f)
         jf = np.empty(n_f)
+        hbar = np.empty(n_f)
+        jbar = np.empty(n_f)
         for prob in chunks:
             out = self._new_output(prob)
             mid = prob.n // 2
@@ -74,9 +75,8 @@ class FilterpyEngine(Engine):
                 if b > a:
                     A, B, G, f0_k = K.model_jacobians(x_p, prob.theta_p[i], self.pv,
                                                       prob.s_f[i], prob.u_k[i])
-                    Hx = meas.h_x_jacobian(prob.theta_p[i])
-                    D_y, D_u = meas.h_eps_jacobians(prob.theta_p[i], self.pv, prob.s_f[i])
-                    C, q, dq = meas.accel_map(x_p, prob.theta_p[i], self.pv)
+                    maps = K.measurement_maps(x_p, prob.theta_p[i], self.pv, prob.s_f[i],
+                                              A, B, G, f0_k)
                 groups = prob.obs_group[a:b]
                 for g in np.unique(groups):
                     sel = np.arange(a, b)[groups == g]
@@ -84,12 +84,10 @@ class FilterpyEngine(Engine):
                     taus[: sel.size] = prob.obs_tau[sel]
                     nk = int(self.group_nk[g])
                     K.measurement_rows(
-                        x_p, x_f, prob.theta_p[i], prob.s_f[i], prob.u_k[i], prob.u_rate[i],
-                        prob.drum_theta[i], prob.drum_omega[i], self.pv, self.force_of,
-                        self.order_of, self.kind_of, self.drum_of, self.group_kinds[g], nk,
-                        taus, sel.size, self.strain_gain, A, B, G, f0_k, Hx, D_y, D_u, C, q,
-                        dq,
-                        Hg, hg, Jg, Fg)
+                        x_p, x_f, prob.u_k[i], prob.u_rate[i], prob.drum_theta[i],
+                        prob.drum_omega[i], self.force_of, self.order_of, self.kind_of,
+                        self.drum_of, self.group_kinds[g], nk, taus, sel.size,
+                        self.strain_gain, maps, hbar, jbar, Hg, hg, Jg, Fg)
                     for r in range(nk):
                         if not np.isfinite(self.kind_sd[self.group_kinds[g, r]]):
                             continue
