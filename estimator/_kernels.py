@@ -460,27 +460,19 @@ def solve_lower_vec(L: np.ndarray, v: np.ndarray, a: int, b: int, out: np.ndarra
 
 
 @_jit
-def downdate(P: np.ndarray, WT: np.ndarray, m: int) -> None:
+def downdate(P: np.ndarray, WT: np.ndarray, m: int, G: np.ndarray) -> None:
     r""":math:`P \leftarrow P - W W^T` for ``WT`` :math:`= W^T` (m, n), in place.
 
-    Four rank-one terms at a time, row by row (each an axpy over a row of ``P``). Entry
-    ``(r, c)`` and ``(c, r)`` sum the same products in the same order, so a symmetric
-    ``P`` stays exactly symmetric: no symmetrising pass.
+    :math:`W W^T` by one BLAS product into the scratch ``G`` (n, n), then subtracted as
+    its symmetric part, lower triangle mirrored: ``P`` stays exactly symmetric.
     """
     n = P.shape[0]
+    np.dot(WT[:m].T, WT[:m], G)
     for r in range(n):
-        t = 0
-        while t + 4 <= m:
-            w0, w1, w2, w3 = WT[t, r], WT[t + 1, r], WT[t + 2, r], WT[t + 3, r]
-            for c in range(n):
-                P[r, c] -= ((w0 * WT[t, c] + w1 * WT[t + 1, c])
-                            + (w2 * WT[t + 2, c] + w3 * WT[t + 3, c]))
-            t += 4
-        while t < m:
-            w0 = WT[t, r]
-            for c in range(n):
-                P[r, c] -= w0 * WT[t, c]
-            t += 1
+        for c in range(r + 1):
+            v = P[r, c] - 0.5 * (G[r, c] + G[c, r])
+            P[r, c] = v
+            P[c, r] = v
 
 
 @_jit
@@ -645,7 +637,7 @@ def run_filter(
     max_gated: int, gate_run: np.ndarray, u_rate: np.ndarray,
     out_y: np.ndarray, out_sig: np.ndarray, out_nis: np.ndarray, out_m: np.ndarray,
     out_gated: np.ndarray, gated_count: np.ndarray,
-    store: bool, st_x: np.ndarray, st_P: np.ndarray, st_top: np.ndarray, st_W: np.ndarray,
+    store: bool, st_x: np.ndarray, st_Ph: np.ndarray, st_top: np.ndarray, st_W: np.ndarray,
     st_Hw: np.ndarray, st_e: np.ndarray, st_m: np.ndarray, st_hf: np.ndarray,
 ) -> None:
     r"""Run the filter over steps ``[k0, k1)`` in place on ``(xs, P)``.
@@ -653,8 +645,10 @@ def run_filter(
     On entry ``(xs, P)`` is the posterior at step ``k0 - 1`` (or, with ``first``, the
     prior at step ``k0``). Outputs (forces, 1-sigma, NIS, rows used, gated groups) are
     written at the step indices; with ``store`` the priors and update factors are kept
-    for the smoother: ``st_W[j, :m]`` holds :math:`W^T = L^{-1} H P^-` and
-    ``st_Hw[j, :m]`` :math:`H_w = L^{-1} H` (m, n) (:func:`run_backward`).
+    for the smoother (:func:`run_backward`): the prior ``st_x``, :math:`P^- h` (n, 8) in
+    ``st_Ph`` with ``h`` the forces' output rows (the smoother needs the forces, not the
+    whole state: ``P^-`` itself is not kept), :math:`W^T = L^{-1} H P^-` in ``st_W[j, :m]``
+    and :math:`H_w = L^{-1} H` in ``st_Hw[j, :m]`` (m, n).
 
     Every array of the step loop is allocated here, once: allocation and array views
     inside the loop (reference counting is atomic) cost as much as the algebra. The
@@ -667,6 +661,7 @@ def run_filter(
     m_max = MAX_ROWS
     H = np.zeros((m_max, n))        # whitened rows of the step ...
     HP = np.zeros((m_max, n))       # ... times P, then W^T
+    GG = np.empty((n, n))           # W W^T
     z = np.zeros(m_max)
     JU = np.zeros((m_max, 6))
     JF = np.zeros((m_max, 8))
@@ -680,6 +675,7 @@ def run_filter(
     zsum = np.zeros(3)
     hf = np.empty(n_f)
     jf = np.empty(n_f)
+    hk = np.empty(n_f)              # the forces' output basis at the step time
     hbar = np.empty(n_f)
     jbar = np.empty(n_f)
     x_p = np.empty(N_P)
@@ -734,11 +730,19 @@ def run_filter(
                        Phi_pf, Q_pp, Q_pf, Bt, jf, hf, Adt, Bf, Jf, Mw)
             predict(xs, P, d, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, q_f, dt, Bt, jf,
                     force_of, top, JP, rows, pp)
+        compact_rows(drum_theta[k], drum_omega[k], 0.0, force_of, order_of, kind_of,
+                     drum_of, hk, hbar)
         if store:
             j = k - k0
             st_x[j] = xs
-            st_P[j] = P
             st_top[j] = top
+            st_hf[j] = hk
+            for r in range(n):
+                for jf_ in range(8):
+                    acc = 0.0
+                    for s in range(force_start[jf_], force_start[jf_ + 1]):
+                        acc += P[r, N_P + s] * (hk[s] * d[N_P + s])
+                    st_Ph[j, r, jf_] = acc
         # --- gather the averaged, whitened rows of every channel group of this step
         for i in range(N_P):
             x_p[i] = xs[i] * d[i]
@@ -859,7 +863,7 @@ def run_filter(
                 for t in range(m_used):
                     for c in range(n):
                         xs[c] += HP[t, c] * e[t]
-                downdate(P, HP, m_used)
+                downdate(P, HP, m_used, GG)
                 if store:
                     j = k - k0
                     st_e[j, :m_used] = e
@@ -873,30 +877,27 @@ def run_filter(
             out_m[k] = -1          # diverged: the engine raises DivergedError
             return
         # --- outputs: forces and 1-sigma at the step time
-        compact_rows(drum_theta[k], drum_omega[k], 0.0, force_of, order_of, kind_of,
-                     drum_of, hf, jf)
-        if store:
-            st_hf[k - k0] = hf
         for jf_ in range(8):
             out_y[k, jf_] = 0.0
         for s in range(n_f):
-            out_y[k, force_of[s]] += hf[s] * (xs[N_P + s] * d[N_P + s])
+            out_y[k, force_of[s]] += hk[s] * (xs[N_P + s] * d[N_P + s])
         for jf_ in range(8):
             acc = 0.0
             a = force_start[jf_]
             b = force_start[jf_ + 1]
             for s in range(a, b):
-                hs = hf[s] * d[N_P + s]
+                hs = hk[s] * d[N_P + s]
                 for t in range(a, b):
-                    acc += hs * hf[t] * d[N_P + t] * P[N_P + s, N_P + t]
+                    acc += hs * hk[t] * d[N_P + t] * P[N_P + s, N_P + t]
             out_sig[k, jf_] = np.sqrt(max(acc, 0.0))
+
 
 
 @_jit
 def run_backward(
     n_steps: int, k0: int, lam: np.ndarray, Lam: np.ndarray, d: np.ndarray,
     force_of: np.ndarray,
-    st_x: np.ndarray, st_P: np.ndarray, st_top: np.ndarray, st_W: np.ndarray,
+    st_x: np.ndarray, st_Ph: np.ndarray, st_top: np.ndarray, st_W: np.ndarray,
     st_Hw: np.ndarray, st_e: np.ndarray, st_m: np.ndarray, st_hf: np.ndarray,
     out_y: np.ndarray, out_sig: np.ndarray,
 ) -> None:
@@ -914,10 +915,13 @@ def run_backward(
         \quad \hat\lambda \leftarrow \Phi^T\tilde\lambda,\quad
         \hat\Lambda \leftarrow \Phi^T \tilde\Lambda \Phi.
 
-    ``st_W[j, :m]`` holds :math:`W^T` and ``st_Hw[j, :m]`` :math:`H_w` (m, n)
-    (:func:`run_filter`). Both symmetric updates of ``Lam`` are written as
-    :math:`\Lambda + X + X^T` with one product :math:`X`, entry ``(r, c)`` and ``(c, r)``
-    from the same sum: ``Lam`` stays exactly symmetric.
+    Only the forces :math:`y = h^T x` are output, so :math:`P^-` enters through
+    :math:`P^- h` alone: :math:`y^s = h^T x^- + (P^- h)^T \tilde\lambda`,
+    :math:`\sigma^2 = h^T P^- h - (P^- h)^T \tilde\Lambda (P^- h)`. The stored factors are
+    :func:`run_filter`'s (``st_W[j, :m]`` :math:`W^T`, ``st_Hw[j, :m]`` :math:`H_w`).
+    Both symmetric updates of ``Lam`` are written as :math:`\Lambda + X + X^T` with one
+    product :math:`X`, entries ``(r, c)`` and ``(c, r)`` from the same sum: ``Lam``
+    stays exactly symmetric.
 
     References: Bierman, *Factorization Methods for Discrete Sequential Estimation*
     (1977), ch. X; Simon, *Optimal State Estimation* (2006), Sec. 9.4.
@@ -929,8 +933,10 @@ def run_backward(
         force_start[force_of[s] + 1] = s + 1
     lam_t = np.empty(n)
     u = np.empty(MAX_ROWS)
-    h = np.empty(n_f)
-    Ph = np.empty((n, 8))
+    VT = np.empty((MAX_ROWS, n))
+    YT = np.empty((MAX_ROWS, n))
+    X = np.empty((n, n))
+    LPh = np.empty((n, 8))
     E = np.empty((N_P, n))
     R = np.empty((N_P, n))
     for j in range(n_steps - 1, -1, -1):
@@ -951,42 +957,36 @@ def run_backward(
             # Lam~ = Lam - (Y H_w + (Y H_w)^T) with V = Lam W, M = I + W^T V and
             # Y = V - H_w^T M / 2: expands to Lam - V H_w - H_w^T V^T + H_w^T M H_w, the
             # quadratic form above; two n^2 m products instead of three
-            V = np.dot(Lam, WT.T)                    # (n, m)
-            M = np.dot(WT, V)                        # (m, m)
+            np.dot(WT, Lam, VT[:m])                  # V^T (Lam symmetric)
+            M = np.dot(WT, VT[:m].T)                 # (m, m)
             for r in range(m):
                 M[r, r] += 1.0
-            Y = V - 0.5 * np.dot(Hw.T, M)            # (n, m)
-            X = np.dot(Y, Hw)                        # (n, n)
+            np.dot(M, Hw, YT[:m])
+            for t in range(m):
+                for c in range(n):
+                    YT[t, c] = VT[t, c] - 0.5 * YT[t, c]
+            np.dot(YT[:m].T, Hw, X)
             for r in range(n):
                 for c in range(r + 1):
                     v = Lam[r, c] - (X[r, c] + X[c, r])
                     Lam[r, c] = v
                     Lam[c, r] = v
         # Lam now holds Lam~
-        P = st_P[j]
-        xs_s = st_x[j] + np.dot(P, lam_t)
+        x = st_x[j]
+        Ph = st_Ph[j]
         hf = st_hf[j]
+        np.dot(Lam, Ph, LPh)
         for jf_ in range(8):
-            out_y[k0 + j, jf_] = 0.0
-        for s in range(n_f):
-            out_y[k0 + j, force_of[s]] += hf[s] * xs_s[N_P + s] * d[N_P + s]
-        # sigma^2 = h P h - (P h)^T Lam~ (P h), h the force's output row (scaled), all
-        # eight at once: the columns of P h sum the force's states' columns of P
-        for s in range(n_f):
-            h[s] = hf[s] * d[N_P + s]
-        for r in range(n):
-            for jf_ in range(8):
-                acc = 0.0
-                for s in range(force_start[jf_], force_start[jf_ + 1]):
-                    acc += P[r, N_P + s] * h[s]
-                Ph[r, jf_] = acc
-        LPh = np.dot(Lam, Ph)                        # (n, 8)
-        for jf_ in range(8):
+            y = 0.0
             var = 0.0
             for s in range(force_start[jf_], force_start[jf_ + 1]):
-                var += h[s] * Ph[N_P + s, jf_]
+                h = hf[s] * d[N_P + s]
+                y += h * x[N_P + s]
+                var += h * Ph[N_P + s, jf_]
             for r in range(n):
+                y += Ph[r, jf_] * lam_t[r]
                 var -= Ph[r, jf_] * LPh[r, jf_]
+            out_y[k0 + j, jf_] = y
             out_sig[k0 + j, jf_] = np.sqrt(max(var, 0.0))
         # to the posterior of the previous step: Phi = [[top], [0, I]] = I + [[E], [0]]
         top = st_top[j]
@@ -1004,14 +1004,12 @@ def run_backward(
             E[i, i] -= 1.0
         for i in range(N_P):
             for c in range(n):
-                R[i, c] = 0.0
+                R[i, c] = Lam[i, c]
             for t in range(N_P):
                 a = 0.5 * Lam[i, t]
                 for c in range(n):
                     R[i, c] += a * E[t, c]
-            for c in range(n):
-                R[i, c] += Lam[i, c]
-        X = np.dot(E.T, R)                           # (n, n)
+        np.dot(E.T, R, X)
         for r in range(n):
             for c in range(r + 1):
                 v = Lam[r, c] + (X[r, c] + X[c, r])

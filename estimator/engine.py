@@ -1,11 +1,13 @@
 """The estimator engine: forward EKF and offline smoother over chunks of a log.
 
-Memory does not grow with the log: the forward pass keeps one checkpoint of the state
-and covariance every ``segment`` steps (on disk, in a temporary memory map); the
-smoother walks the segments backwards, re-running the filter over each one to recover
-the priors it needs, then applies the modified Bryson-Frazier recursion
-(:func:`estimator._kernels.run_backward`). The cost is about two filter passes plus the
-backward recursion.
+Memory does not grow with the log: the smoother's forward pass keeps what the backward
+pass needs for the log's last steps, as many as ``STORE_BUDGET`` holds (all of a log of
+a few minutes), and one checkpoint of the state and covariance every ``segment`` steps
+before them (on disk); walking the segments backwards, it filters those earlier
+segments again from their checkpoints to recover the priors, then applies the modified
+Bryson-Frazier recursion (:func:`estimator._kernels.run_backward`). The cost is one
+filter pass plus the backward recursion on a short log, and up to two filter passes
+plus the backward recursion on a long one.
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ __all__ = ["ChunkOutput", "Engine"]
 VELOCITY_SCALE = 1e-3
 FORCE_SCALE = 1e3
 MAX_ROWS = 24
+#: Memory the smoother's forward pass may keep for the backward pass [bytes]: about 50 kB
+#: a step at the default design, so the last ~200 s of a log are not filtered twice.
+STORE_BUDGET = 512 * 2**20
 
 ProgressFn = Callable[[float, float], None]
 
@@ -57,12 +62,14 @@ class Engine:
 
     def __init__(self, params: ShearerParams, design: ShapingDesign, noise: EkfNoise,
                  grid: Grid, strain_gains: Sequence[float], *, segment: int = 256,
-                 gating: bool = True, exclude: Sequence[str] = ()) -> None:
+                 gating: bool = True, exclude: Sequence[str] = (),
+                 store_budget: int = STORE_BUDGET) -> None:
         self.params = params
         self.design = design
         self.noise = noise
         self.grid = grid
         self.segment = segment
+        self.store_budget = store_budget
         self.pv = params.plant_vector()
         force_of, order_of, kind_of, _ = design.layout()
         self.force_of = force_of.astype(np.int64)
@@ -173,7 +180,7 @@ class Engine:
             self.u_var, self.f_var, self.noise.max_gated, self.gate_run, prob.u_rate[i0:i1],
             out.forces[i0:], out.sigma[i0:], out.nis[i0:], out.rows[i0:], out.gated[i0:],
             self.gated_count, do_store,
-            st["x"], st["P"], st["top"], st["W"], st["Hw"], st["e"], st["m"], st["hf"],
+            st["x"], st["Ph"], st["top"], st["W"], st["Hw"], st["e"], st["m"], st["hf"],
         )
 
         bad = np.nonzero(out.rows[i0:i1] < 0)[0]
@@ -206,21 +213,34 @@ class Engine:
 
         ``chunk_at(i)`` must return the same problem every time it is called. Yields
         ``(filtered, smoothed)`` per chunk in *reverse* order.
+
+        The forward pass keeps what the backward pass needs (:func:`_empty_store`) for
+        the segments in the grid's last ``store_budget`` bytes' worth of steps (all of a
+        short log), and a checkpoint (state, covariance, gating runs) at the start of
+        every earlier segment, which the backward pass filters again from it.
         """
         seg = self.segment
+        retain_from = self.grid.n_steps - self.store_budget // _store_bytes(self.n, self.n_f)
         with tempfile.TemporaryDirectory(prefix="shearer-smoother-") as tmp:
-            ckpts: list[tuple[int, bool, Path]] = []
+            # per chunk: (start, first, checkpoint or the kept store, gating runs)
+            segs: list[list[tuple[int, bool, Path | dict[str, np.ndarray], np.ndarray]]] = []
             filtered: list[Path] = []
             total = 2.0 * n_chunks
             for c in range(n_chunks):
                 prob = chunk_at(c)
                 out = self._new_output(prob)
+                segs.append([])
                 for a in range(prob.k0, prob.k1, seg):
                     b = min(a + seg, prob.k1)
-                    path = Path(tmp) / f"ckpt{len(ckpts)}.npy"
-                    np.save(path, np.concatenate([self.xs[None, :], self.P]))
-                    ckpts.append((a, self.first, path))
-                    self._run(prob, a, b, out, None, self.first)
+                    kept: Path | dict[str, np.ndarray]
+                    if a >= retain_from:
+                        kept = _empty_store(self.n, self.n_f, b - a)
+                    else:
+                        kept = Path(tmp) / f"ckpt{c}-{a}.npy"
+                        np.save(kept, np.concatenate([self.xs[None, :], self.P]))
+                    segs[c].append((a, self.first, kept, self.gate_run.copy()))
+                    self._run(prob, a, b, out, kept if isinstance(kept, dict) else None,
+                              self.first)
                     self.first = False
                 fpath = Path(tmp) / f"filtered{c}.npz"
                 _save_output(fpath, out)
@@ -231,38 +251,53 @@ class Engine:
             Lam = np.zeros((self.n, self.n))
             store = _empty_store(self.n, self.n_f, seg)
             gated_forward = self.gated_count.copy()
+            gate_run_forward = self.gate_run.copy()
             for c in range(n_chunks - 1, -1, -1):
-                prob = chunk_at(c)
-                smoothed = self._new_output(prob)
-                scratch = self._new_output(prob)
-                segs = [ck for ck in ckpts if prob.k0 <= ck[0] < prob.k1]
-                for a, first, path in reversed(segs):
-                    b = min(a + seg, prob.k1)
-                    ck = np.load(path)
-                    self.xs, self.P = ck[0].copy(), ck[1:].copy()
-                    self._run(prob, a, b, scratch, store, first)
-                    i0 = a - prob.k0
-                    K.run_backward(b - a, i0, lam, Lam, self.d, self.force_of,
-                                   store["x"], store["P"], store["top"], store["W"],
-                                   store["Hw"], store["e"], store["m"], store["hf"],
-                                   smoothed.forces, smoothed.sigma)
-                smoothed.nis[:] = scratch.nis
-                smoothed.rows[:] = scratch.rows
-                smoothed.gated[:] = scratch.gated
+                filt = _load_output(filtered[c])
+                # nis, rows and gated as filtered: the filter run again from a
+                # checkpoint repeats the forward pass exactly
+                smoothed = ChunkOutput(filt.k0, filt.k1, np.zeros_like(filt.forces),
+                                       np.zeros_like(filt.sigma), filt.nis.copy(),
+                                       filt.rows.copy(), filt.gated.copy(),
+                                       filt.face_m.copy(), filt.drum_theta.copy())
+                prob = None
+                for a, first, kept, gate_run in reversed(segs[c]):
+                    b = min(a + seg, filt.k1)
+                    if isinstance(kept, dict):
+                        st = kept
+                    else:
+                        if prob is None:
+                            prob = chunk_at(c)
+                            scratch = self._new_output(prob)
+                        ck = np.load(kept)
+                        self.xs, self.P = ck[0].copy(), ck[1:].copy()
+                        self.gate_run[:] = gate_run
+                        self._run(prob, a, b, scratch, store, first)
+                        st = store
+                    K.run_backward(b - a, a - filt.k0, lam, Lam, self.d, self.force_of,
+                                   st["x"], st["Ph"], st["top"], st["W"], st["Hw"], st["e"],
+                                   st["m"], st["hf"], smoothed.forces, smoothed.sigma)
                 if progress:
                     progress(2 * n_chunks - c, total)
-                yield _load_output(filtered[c]), smoothed
+                yield filt, smoothed
             self.gated_count[:] = gated_forward
+            self.gate_run[:] = gate_run_forward
 
 
 def _empty_store(n: int, n_f: int, length: int = 1) -> dict[str, np.ndarray]:
+    """What :func:`estimator._kernels.run_backward` needs of each step of a segment."""
     return {
-        "x": np.zeros((length, n)), "P": np.zeros((length, n, n)),
+        "x": np.zeros((length, n)), "Ph": np.zeros((length, n, 8)),
         "top": np.zeros((length, N_STATE, n)), "W": np.zeros((length, MAX_ROWS, n)),
         "Hw": np.zeros((length, MAX_ROWS, n)),
         "e": np.zeros((length, MAX_ROWS)), "m": np.zeros(length, dtype=np.int64),
         "hf": np.zeros((length, n_f)),
     }
+
+
+def _store_bytes(n: int, n_f: int) -> int:
+    """Bytes of :func:`_empty_store` per step."""
+    return sum(a.nbytes for a in _empty_store(n, n_f).values())
 
 
 def _save_output(path: Path, out: ChunkOutput) -> None:
