@@ -607,18 +607,12 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, u_k: np.ndarray, u_rate: 
 
 
 @_jit
-def innovation_cov(H: np.ndarray, HP: np.ndarray, JU: np.ndarray, JF: np.ndarray,
-                   m: int) -> np.ndarray:
-    r""":math:`S = H P H^T + J_u J_u^T + J_f J_f^T + I` (whitened rows) from ``HP`` = H P."""
+def innovation_cov(H: np.ndarray, HP: np.ndarray, J: np.ndarray, m: int) -> np.ndarray:
+    r""":math:`S = H P H^T + J J^T + I` (whitened rows) from ``HP`` = H P, with
+    :math:`J = [J_u, J_f]` the rows' input and broadband-force noise (m, 14)."""
     S = np.dot(HP[:m], H[:m].T)
+    S += np.dot(J[:m], J[:m].T)
     for r in range(m):
-        for c in range(m):
-            acc = 0.0
-            for t in range(JU.shape[1]):
-                acc += JU[r, t] * JU[c, t]
-            for t in range(JF.shape[1]):
-                acc += JF[r, t] * JF[c, t]
-            S[r, c] += acc
         S[r, r] += 1.0
     return S
 
@@ -637,7 +631,7 @@ def run_filter(
     max_gated: int, gate_run: np.ndarray, u_rate: np.ndarray,
     out_y: np.ndarray, out_sig: np.ndarray, out_nis: np.ndarray, out_m: np.ndarray,
     out_gated: np.ndarray, gated_count: np.ndarray,
-    store: bool, st_x: np.ndarray, st_Ph: np.ndarray, st_top: np.ndarray, st_W: np.ndarray,
+    store: bool, st_x: np.ndarray, st_hP: np.ndarray, st_top: np.ndarray, st_W: np.ndarray,
     st_Hw: np.ndarray, st_e: np.ndarray, st_m: np.ndarray, st_hf: np.ndarray,
 ) -> None:
     r"""Run the filter over steps ``[k0, k1)`` in place on ``(xs, P)``.
@@ -645,8 +639,8 @@ def run_filter(
     On entry ``(xs, P)`` is the posterior at step ``k0 - 1`` (or, with ``first``, the
     prior at step ``k0``). Outputs (forces, 1-sigma, NIS, rows used, gated groups) are
     written at the step indices; with ``store`` the priors and update factors are kept
-    for the smoother (:func:`run_backward`): the prior ``st_x``, :math:`P^- h` (n, 8) in
-    ``st_Ph`` with ``h`` the forces' output rows (the smoother needs the forces, not the
+    for the smoother (:func:`run_backward`): the prior ``st_x``, :math:`h^T P^-` (8, n) in
+    ``st_hP`` with ``h`` the forces' output rows (the smoother needs the forces, not the
     whole state: ``P^-`` itself is not kept), :math:`W^T = L^{-1} H P^-` in ``st_W[j, :m]``
     and :math:`H_w = L^{-1} H` in ``st_Hw[j, :m]`` (m, n).
 
@@ -663,8 +657,7 @@ def run_filter(
     HP = np.zeros((m_max, n))       # ... times P, then W^T
     GG = np.empty((n, n))           # W W^T
     z = np.zeros(m_max)
-    JU = np.zeros((m_max, 6))
-    JF = np.zeros((m_max, 8))
+    J = np.zeros((m_max, 14))       # the rows' input (6) and broadband-force (8) noise
     Hg = np.zeros((3, n))
     hg = np.zeros(3)
     Jg = np.zeros((3, 6))
@@ -737,12 +730,15 @@ def run_filter(
             st_x[j] = xs
             st_top[j] = top
             st_hf[j] = hk
-            for r in range(n):
-                for jf_ in range(8):
-                    acc = 0.0
-                    for s in range(force_start[jf_], force_start[jf_ + 1]):
-                        acc += P[r, N_P + s] * (hk[s] * d[N_P + s])
-                    st_Ph[j, r, jf_] = acc
+            # (P h)^T = h^T P: each force's output row times the rows of its states
+            for jf_ in range(8):
+                for c in range(n):
+                    st_hP[j, jf_, c] = 0.0
+            for s in range(n_f):
+                h = hk[s] * d[N_P + s]
+                jf_ = force_of[s]
+                for c in range(n):
+                    st_hP[j, jf_, c] += h * P[N_P + s, c]
         # --- gather the averaged, whitened rows of every channel group of this step
         for i in range(N_P):
             x_p[i] = xs[i] * d[i]
@@ -783,9 +779,9 @@ def run_filter(
                     H[m, c] = Hg[r, c] * d[c] / sd
                 z[m] = (zsum[r] / n_s - hg[r]) / sd
                 for c in range(6):
-                    JU[m, c] = Jg[r, c] * sq_u[c] / sd
+                    J[m, c] = Jg[r, c] * sq_u[c] / sd
                 for c in range(8):
-                    JF[m, c] = Fg[r, c] * sq_f[c] / sd
+                    J[m, 6 + c] = Fg[r, c] * sq_f[c] / sd
                 m += 1
             if m > m_group:
                 grp_start[n_groups] = m_group
@@ -796,7 +792,7 @@ def run_filter(
         m_used = 0
         if m > 0:
             np.dot(H[:m], P, HP[:m])                # (m, n) = H P = (P H^T)^T
-            S = innovation_cov(H, HP, JU, JF, m)
+            S = innovation_cov(H, HP, J, m)
             # --- outlier gating per channel group on the normalised innovation
             keep[:m] = True
             n_keep = m
@@ -833,7 +829,7 @@ def run_filter(
                 else:
                     gate_run[gid] = 0
             if rescale and not damaged:
-                S = innovation_cov(H, HP, JU, JF, m)
+                S = innovation_cov(H, HP, J, m)
             if n_keep > 0 and not damaged:
                 if n_keep < m:
                     # drop the gated rows: move the kept ones to the front
@@ -897,7 +893,7 @@ def run_filter(
 def run_backward(
     n_steps: int, k0: int, lam: np.ndarray, Lam: np.ndarray, d: np.ndarray,
     force_of: np.ndarray,
-    st_x: np.ndarray, st_Ph: np.ndarray, st_top: np.ndarray, st_W: np.ndarray,
+    st_x: np.ndarray, st_hP: np.ndarray, st_top: np.ndarray, st_W: np.ndarray,
     st_Hw: np.ndarray, st_e: np.ndarray, st_m: np.ndarray, st_hf: np.ndarray,
     out_y: np.ndarray, out_sig: np.ndarray,
 ) -> None:
@@ -918,7 +914,8 @@ def run_backward(
     Only the forces :math:`y = h^T x` are output, so :math:`P^-` enters through
     :math:`P^- h` alone: :math:`y^s = h^T x^- + (P^- h)^T \tilde\lambda`,
     :math:`\sigma^2 = h^T P^- h - (P^- h)^T \tilde\Lambda (P^- h)`. The stored factors are
-    :func:`run_filter`'s (``st_W[j, :m]`` :math:`W^T`, ``st_Hw[j, :m]`` :math:`H_w`).
+    :func:`run_filter`'s (``st_hP[j]`` :math:`h^T P^-`, ``st_W[j, :m]`` :math:`W^T`,
+    ``st_Hw[j, :m]`` :math:`H_w`).
     Both symmetric updates of ``Lam`` are written as :math:`\Lambda + X + X^T` with one
     product :math:`X`, entries ``(r, c)`` and ``(c, r)`` from the same sum: ``Lam``
     stays exactly symmetric.
@@ -936,7 +933,7 @@ def run_backward(
     VT = np.empty((MAX_ROWS, n))
     YT = np.empty((MAX_ROWS, n))
     X = np.empty((n, n))
-    LPh = np.empty((n, 8))
+    hPL = np.empty((8, n))
     E = np.empty((N_P, n))
     R = np.empty((N_P, n))
     for j in range(n_steps - 1, -1, -1):
@@ -946,11 +943,9 @@ def run_backward(
             WT = st_W[j][:m]          # C-contiguous views: BLAS without copies
             Hw = st_Hw[j][:m]
             # lam~ = lam + H_w^T (e - W^T lam)
+            Wl = np.dot(WT, lam)
             for t in range(m):
-                acc = st_e[j, t]
-                for c in range(n):
-                    acc -= WT[t, c] * lam[c]
-                u[t] = acc
+                u[t] = st_e[j, t] - Wl[t]
             for t in range(m):
                 for c in range(n):
                     lam_t[c] += Hw[t, c] * u[t]
@@ -973,19 +968,19 @@ def run_backward(
                     Lam[c, r] = v
         # Lam now holds Lam~
         x = st_x[j]
-        Ph = st_Ph[j]
+        hP = st_hP[j]
         hf = st_hf[j]
-        np.dot(Lam, Ph, LPh)
+        np.dot(hP, Lam, hPL)
+        hPl = np.dot(hP, lam_t)
         for jf_ in range(8):
-            y = 0.0
+            y = hPl[jf_]
             var = 0.0
             for s in range(force_start[jf_], force_start[jf_ + 1]):
                 h = hf[s] * d[N_P + s]
                 y += h * x[N_P + s]
-                var += h * Ph[N_P + s, jf_]
+                var += h * hP[jf_, N_P + s]
             for r in range(n):
-                y += Ph[r, jf_] * lam_t[r]
-                var -= Ph[r, jf_] * LPh[r, jf_]
+                var -= hP[jf_, r] * hPL[jf_, r]
             out_y[k0 + j, jf_] = y
             out_sig[k0 + j, jf_] = np.sqrt(max(var, 0.0))
         # to the posterior of the previous step: Phi = [[top], [0, I]] = I + [[E], [0]]

@@ -180,7 +180,7 @@ class Engine:
             self.u_var, self.f_var, self.noise.max_gated, self.gate_run, prob.u_rate[i0:i1],
             out.forces[i0:], out.sigma[i0:], out.nis[i0:], out.rows[i0:], out.gated[i0:],
             self.gated_count, do_store,
-            st["x"], st["Ph"], st["top"], st["W"], st["Hw"], st["e"], st["m"], st["hf"],
+            st["x"], st["hP"], st["top"], st["W"], st["Hw"], st["e"], st["m"], st["hf"],
         )
 
         bad = np.nonzero(out.rows[i0:i1] < 0)[0]
@@ -275,7 +275,7 @@ class Engine:
                         self._run(prob, a, b, scratch, store, first)
                         st = store
                     K.run_backward(b - a, a - filt.k0, lam, Lam, self.d, self.force_of,
-                                   st["x"], st["Ph"], st["top"], st["W"], st["Hw"], st["e"],
+                                   st["x"], st["hP"], st["top"], st["W"], st["Hw"], st["e"],
                                    st["m"], st["hf"], smoothed.forces, smoothed.sigma)
                 if progress:
                     progress(2 * n_chunks - c, total)
@@ -287,7 +287,7 @@ class Engine:
 def _empty_store(n: int, n_f: int, length: int = 1) -> dict[str, np.ndarray]:
     """What :func:`estimator._kernels.run_backward` needs of each step of a segment."""
     return {
-        "x": np.zeros((length, n)), "Ph": np.zeros((length, n, 8)),
+        "x": np.zeros((length, n)), "hP": np.zeros((length, 8, n)),
         "top": np.zeros((length, N_STATE, n)), "W": np.zeros((length, MAX_ROWS, n)),
         "Hw": np.zeros((length, MAX_ROWS, n)),
         "e": np.zeros((length, MAX_ROWS)), "m": np.zeros(length, dtype=np.int64),
