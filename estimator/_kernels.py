@@ -37,7 +37,8 @@ from model import measurement as _meas
 from model import plant as _plant
 
 __all__ = ["MAX_ROWS", "N_P", "compact_rows", "forces_from_state", "measurement_maps",
-           "measurement_rows", "model_jacobians", "run_backward", "run_filter", "transition"]
+           "measurement_rows", "model_jacobians", "rows_work", "run_backward", "run_filter",
+           "transition"]
 
 N_P = 7
 N_ROW_KINDS = 18
@@ -72,50 +73,61 @@ def basis_integral(theta0: float, omega: float, tau: float, order: int, kind: in
 
 
 @_jit
+def rows_work(order_of: np.ndarray) -> np.ndarray:
+    """Scratch of :func:`averaged_rows` and :func:`compact_rows` for a design's orders."""
+    kmax = 0
+    for s in range(order_of.shape[0]):
+        kmax = max(kmax, order_of[s])
+    return np.empty((7, 2, kmax + 1))
+
+
+@_jit
 def compact_rows(theta: np.ndarray, omega: np.ndarray, tau: float, force_of: np.ndarray,
                  order_of: np.ndarray, kind_of: np.ndarray, drum_of: np.ndarray,
-                 hf: np.ndarray, jf: np.ndarray) -> None:
+                 hf: np.ndarray, jf: np.ndarray, work: np.ndarray) -> None:
     """Fill ``hf`` (basis at ``t + tau``) and ``jf`` (its integral from ``t`` to ``t + tau``).
 
     ``theta``, ``omega``: drum angles and speeds at the step time (left, right). One
-    sample of :func:`averaged_rows`.
+    sample of :func:`averaged_rows` (``work`` from :func:`rows_work`; its last plane
+    holds the offset).
     """
-    taus = np.empty(1)
-    taus[0] = tau
-    averaged_rows(theta, omega, taus, 1, force_of, order_of, kind_of, drum_of, hf, jf)
+    work[6, 0, 0] = tau
+    averaged_rows(theta, omega, work[6, 0], 1, force_of, order_of, kind_of, drum_of, hf, jf,
+                  work)
 
 
 @_jit
 def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: int,
                   force_of: np.ndarray, order_of: np.ndarray, kind_of: np.ndarray,
-                  drum_of: np.ndarray, hbar: np.ndarray, jbar: np.ndarray) -> float:
+                  drum_of: np.ndarray, hbar: np.ndarray, jbar: np.ndarray,
+                  work: np.ndarray) -> float:
     """:func:`compact_rows` averaged over the samples at offsets ``taus[:n_s]``.
 
     Fills ``hbar`` (the basis, averaged) and ``jbar`` (its integral from the step time,
     averaged); returns the mean offset. The harmonics are averaged per drum and order
     first (two trigonometric calls per drum and sample, the rest by the angle-addition
     recurrence), then spread over the states once: one pass over the states instead of
-    one per sample.
+    one per sample. ``work`` (:func:`rows_work`) is scratch.
     """
-    kmax = 0
-    for s in range(order_of.shape[0]):
-        kmax = max(kmax, order_of[s])
-    c0 = np.empty((2, kmax + 1))
-    s0 = np.empty((2, kmax + 1))
-    ch = np.zeros((2, kmax + 1))      # mean cos(k theta(tau_i)), mean sin
-    sh = np.zeros((2, kmax + 1))
-    cj = np.zeros((2, kmax + 1))      # mean of the integrals, small-angle cases summed
-    sj = np.zeros((2, kmax + 1))      # apart from the closed forms below
+    # planes of work: 0, 1 cos(k theta), sin(k theta) at the step time; 2, 3 the mean
+    # cos(k theta(tau_i)), sin; 4, 5 the mean of their integrals, small-angle cases summed
+    # apart from the closed forms below (indexed in place: a view costs an atomic
+    # reference count)
+    kmax = work.shape[2] - 1
+    for q in range(2, 6):
+        for d in range(2):
+            for k in range(kmax + 1):
+                work[q, d, k] = 0.0
     tbar = 0.0
     for i in range(n_s):
         tbar += taus[i]
     tbar /= n_s
     for d in range(2):
         ca0, sa0 = np.cos(theta[d]), np.sin(theta[d])
-        c0[d, 0], s0[d, 0] = 1.0, 0.0
+        work[0, d, 0], work[1, d, 0] = 1.0, 0.0
         for k in range(1, kmax + 1):
-            c0[d, k] = c0[d, k - 1] * ca0 - s0[d, k - 1] * sa0
-            s0[d, k] = s0[d, k - 1] * ca0 + c0[d, k - 1] * sa0
+            work[0, d, k] = work[0, d, k - 1] * ca0 - work[1, d, k - 1] * sa0
+            work[1, d, k] = work[1, d, k - 1] * ca0 + work[0, d, k - 1] * sa0
         for i in range(n_s):
             tau = taus[i]
             a1 = theta[d] + omega[d] * tau
@@ -123,20 +135,18 @@ def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: i
             c1, s1 = 1.0, 0.0
             for k in range(1, kmax + 1):
                 c1, s1 = c1 * ca1 - s1 * sa1, s1 * ca1 + c1 * sa1
-                ch[d, k] += c1
-                sh[d, k] += s1
+                work[2, d, k] += c1
+                work[3, d, k] += s1
                 w = k * omega[d]
                 if abs(w * tau) < 1e-6:
-                    cj[d, k] += 0.5 * tau * (c0[d, k] + c1)
-                    sj[d, k] += 0.5 * tau * (s0[d, k] + s1)
+                    work[4, d, k] += 0.5 * tau * (work[0, d, k] + c1)
+                    work[5, d, k] += 0.5 * tau * (work[1, d, k] + s1)
                 else:
-                    cj[d, k] += (s1 - s0[d, k]) / w
-                    sj[d, k] += -(c1 - c0[d, k]) / w
+                    work[4, d, k] += (s1 - work[1, d, k]) / w
+                    work[5, d, k] += -(c1 - work[0, d, k]) / w
         for k in range(1, kmax + 1):
-            ch[d, k] /= n_s
-            sh[d, k] /= n_s
-            cj[d, k] /= n_s
-            sj[d, k] /= n_s
+            for q in range(2, 6):
+                work[q, d, k] /= n_s
     for s in range(force_of.shape[0]):
         d = drum_of[force_of[s]]
         k = order_of[s]
@@ -145,11 +155,11 @@ def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: i
             hbar[s] = 1.0
             jbar[s] = tbar
         elif kind == 1:
-            hbar[s] = ch[d, k]
-            jbar[s] = cj[d, k]
+            hbar[s] = work[2, d, k]
+            jbar[s] = work[4, d, k]
         else:
-            hbar[s] = sh[d, k]
-            jbar[s] = sj[d, k]
+            hbar[s] = work[3, d, k]
+            jbar[s] = work[5, d, k]
     return tbar
 
 
@@ -167,7 +177,7 @@ def mm_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     ``A`` skipped: the model Jacobians are sparse)."""
     n, k = A.shape
     m = B.shape[1]
-    out[:, :] = 0.0
+    out.fill(0.0)
     for i in range(n):
         for t in range(k):
             a = A[i, t]
@@ -226,17 +236,19 @@ def discretise(x_p: np.ndarray, x_f: np.ndarray, A: np.ndarray, B: np.ndarray,
                drum_of: np.ndarray, q_f: np.ndarray, Qc_p: np.ndarray,
                x_next: np.ndarray, Phi_pp: np.ndarray, Phi_pf: np.ndarray, Q_pp: np.ndarray,
                Q_pf: np.ndarray, Bt: np.ndarray, jf: np.ndarray, hf: np.ndarray,
-               Adt: np.ndarray, Bf: np.ndarray, Jf: np.ndarray, M: np.ndarray) -> None:
+               Adt: np.ndarray, Bf: np.ndarray, Jf: np.ndarray, M: np.ndarray,
+               work: np.ndarray) -> None:
     r"""Discretised augmented model over one step (physical units), in place.
 
     Fills ``x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf`` (:func:`transition` describes
     them) from the plant's linearisation ``A, B, f0`` at the step; ``hf, Adt, Bf, Jf,
-    M`` are scratch.
+    M`` and ``work`` (:func:`rows_work`) are scratch.
     """
     n_f = x_f.shape[0]
-    compact_rows(theta, omega, dt, force_of, order_of, kind_of, drum_of, hf, jf)
+    compact_rows(theta, omega, dt, force_of, order_of, kind_of, drum_of, hf, jf, work)
     # jf = J(dt); hf is reused for the basis at mid-step (its J(dt/2) is not needed)
-    compact_rows(theta, omega, 0.5 * dt, force_of, order_of, kind_of, drum_of, hf, Jf[0])
+    compact_rows(theta, omega, 0.5 * dt, force_of, order_of, kind_of, drum_of, hf, Jf[0],
+                 work)
     for i in range(N_P):
         for s in range(n_f):
             b = B[i, force_of[s]]
@@ -321,7 +333,7 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
     discretise(x_p, x_f, A, B, f0, theta, omega, dt, force_of, order_of, kind_of, drum_of,
                q_f, Qc_p, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf, np.empty(n_f),
                np.empty((N_P, N_P)), np.empty((N_P, n_f)), np.empty((N_P, n_f)),
-               np.empty((N_P, max(n_f, 8))))
+               np.empty((N_P, max(n_f, 8))), rows_work(order_of))
     return x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf
 
 
@@ -353,13 +365,13 @@ def predict(xs: np.ndarray, P: np.ndarray, d: np.ndarray, x_next: np.ndarray,
         for j in range(n_f):
             top[i, N_P + j] = Phi_pf[i, j] * d[N_P + j] / d[i]
     # JP[j, :] = sum over the states s of force j of jf[s] df[s] P[7 + s, :]
-    JP[:, :] = 0.0
+    JP.fill(0.0)
     for s in range(n_f):
         g = jf[s] * d[N_P + s]
         j = force_of[s]
         for c in range(n):
             JP[j, c] += g * P[N_P + s, c]
-    rows[:, :] = 0.0
+    rows.fill(0.0)
     for i in range(N_P):
         for t in range(N_P):
             a = top[i, t]
@@ -371,7 +383,7 @@ def predict(xs: np.ndarray, P: np.ndarray, d: np.ndarray, x_next: np.ndarray,
                 for c in range(n):
                     rows[i, c] += b * JP[j, c]
     # the plant block: rows @ top.T (7 x 7; seven sums side by side), symmetrised, plus Q
-    pp[:, :] = 0.0
+    pp.fill(0.0)
     for i in range(N_P):
         for c in range(n):
             a = rows[i, c]
@@ -475,37 +487,34 @@ def downdate(P: np.ndarray, WT: np.ndarray, m: int, G: np.ndarray) -> None:
             P[c, r] = v
 
 
+#: Planes of the products array of :func:`measurement_maps`.
+HX_A, HX_B, HX_G, C_A, C_B, C_G = 0, 1, 2, 3, 4, 5
+
+
 @_jit
 def measurement_maps(x_p: np.ndarray, theta_p: np.ndarray, pv: np.ndarray, s_f: float,
-                     A: np.ndarray, B: np.ndarray, G: np.ndarray, f0: np.ndarray) -> tuple[
-                         np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                         np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                     A: np.ndarray, B: np.ndarray, G: np.ndarray, prods: np.ndarray) -> tuple[
                          np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                          np.ndarray]:
     r"""Everything :func:`measurement_rows` needs at a step, computed once per step.
 
-    ``A, B, G, f0`` are the plant's linearisation at the (prior) state; the measurement
-    maps are Eq. (22) ``Hx``, Eq. (24) ``D_y, D_u`` and Eq. (26)-(32) ``C, q, dq``. The
-    velocity and accelerometer rows need ``Hx`` and ``C`` times ``A, B, G``: those
-    products are formed here, not per channel. Returns ``(A, B, G, f0, Hx, HxA, HxB,
-    HxG, D_y, D_u, C, CA, CB, CG, q, dq)``.
+    Returns the measurement maps, Eq. (22) ``Hx``, Eq. (24) ``D_y, D_u`` and Eq.
+    (26)-(32) ``C, q, dq``. The velocity and accelerometer rows need ``Hx`` and ``C``
+    times the plant's linearisation ``A, B, G`` at the (prior) state: those products are
+    formed here, not per channel, into the planes of ``prods`` (6, 8, 8): ``HX_A,
+    HX_B, HX_G, C_A, C_B, C_G`` (one array: each array passed on costs reference
+    counting).
     """
     Hx = _meas.h_x_jacobian(theta_p)
     D_y, D_u = _meas.h_eps_jacobians(theta_p, pv, s_f)
     C, q, dq = _meas.accel_map(x_p, theta_p, pv)
-    HxA = np.empty((N_P, N_P))
-    HxB = np.empty((N_P, 8))
-    HxG = np.empty((N_P, 6))
-    CA = np.empty((8, N_P))
-    CB = np.empty((8, 8))
-    CG = np.empty((8, 6))
-    mm_into(Hx, A, HxA)
-    mm_into(Hx, B, HxB)
-    mm_into(Hx, G, HxG)
-    mm_into(C, A, CA)
-    mm_into(C, B, CB)
-    mm_into(C, G, CG)
-    return A, B, G, f0, Hx, HxA, HxB, HxG, D_y, D_u, C, CA, CB, CG, q, dq
+    mm_into(Hx, A, prods[HX_A])
+    mm_into(Hx, B, prods[HX_B])
+    mm_into(Hx, G, prods[HX_G])
+    mm_into(C, A, prods[C_A])
+    mm_into(C, B, prods[C_B])
+    mm_into(C, G, prods[C_G])
+    return Hx, D_y, D_u, C, q, dq
 
 
 @_jit
@@ -513,15 +522,18 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, u_k: np.ndarray, u_rate: 
                      theta: np.ndarray, omega: np.ndarray, force_of: np.ndarray,
                      order_of: np.ndarray, kind_of: np.ndarray, drum_of: np.ndarray,
                      kinds: np.ndarray, n_kinds: int, taus: np.ndarray, n_s: int,
-                     strain_gain: np.ndarray, maps: tuple[np.ndarray, ...],
-                     hbar: np.ndarray, jbar: np.ndarray,
-                     Hrow: np.ndarray, hpred: np.ndarray, Jrow: np.ndarray,
+                     strain_gain: np.ndarray, B: np.ndarray, G: np.ndarray,
+                     f0_k: np.ndarray, Hx: np.ndarray, D_y: np.ndarray, D_u: np.ndarray,
+                     C: np.ndarray, q: np.ndarray, dq: np.ndarray, prods: np.ndarray,
+                     hbar: np.ndarray, jbar: np.ndarray, work: np.ndarray,
+                     vec: np.ndarray, Hrow: np.ndarray, hpred: np.ndarray, Jrow: np.ndarray,
                      Frow: np.ndarray) -> None:
     r"""Averaged measurement rows of one channel group in a step (physical units).
 
     ``kinds[:n_kinds]`` are row kinds (indices into MEASUREMENT_NAMES), ``taus[:n_s]``
-    the sample offsets from the step time, ``maps`` the step's linearisation
-    (:func:`measurement_maps`); ``hbar, jbar`` (n_f) are scratch.
+    the sample offsets from the step time; ``B, G, f0_k`` the plant's linearisation and
+    ``Hx, ..., prods`` the measurement maps at the step (:func:`measurement_maps`); ``hbar, jbar`` (n_f), ``work`` (:func:`rows_work`) and
+    ``vec`` (3, 8) are scratch.
     Fills ``Hrow[:n_kinds, :]`` with :math:`\partial h/\partial x` and ``hpred[:n_kinds]``
     with :math:`h(x)`, both averaged over the samples, and ``Jrow[:n_kinds, :]`` with
     :math:`\partial h/\partial u`: the known inputs are measured with noise, which the
@@ -532,23 +544,23 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, u_k: np.ndarray, u_rate: 
     strain units: the
     force-equivalent of Eq. (24) divided by the gain ``K_eps``.
     """
-    _, B, G, f0_k, Hx, HxA, HxB, HxG, D_y, D_u, C, CA, CB, CG, q, dq = maps
     n_f = x_f.shape[0]
     tbar = averaged_rows(theta, omega, taus, n_s, force_of, order_of, kind_of, drum_of,
-                         hbar, jbar)
-    # force-free accelerations at the inputs at the samples' mean time (linear in u):
-    # f0(u_k) + tbar G u_rate
-    f0 = f0_k.copy()
+                         hbar, jbar, work)
+    # vec[0]: force-free accelerations at the inputs at the samples' mean time (linear
+    # in u), f0(u_k) + tbar G u_rate; vec[1]: the forces y_bar; vec[2]: B y_bar
+    vec.fill(0.0)
     for i in range(N_P):
+        vec[0, i] = f0_k[i]
         for c in range(6):
-            f0[i] += tbar * G[i, c] * u_rate[c]
-    y_bar = forces_from_state(x_f, hbar, force_of)
-    By = np.zeros(N_P)                      # B @ y_bar
+            vec[0, i] += tbar * G[i, c] * u_rate[c]
+    for s in range(n_f):
+        vec[1, force_of[s]] += hbar[s] * x_f[s]
     for t in range(8):
-        a = y_bar[t]
+        a = vec[1, t]
         if a != 0.0:
             for i in range(N_P):
-                By[i] += a * B[i, t]
+                vec[2, i] += a * B[i, t]
     for r in range(n_kinds):
         kind = kinds[r]
         if kind < 7:
@@ -557,19 +569,19 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, u_k: np.ndarray, u_rate: 
             acc = 0.0
             for c in range(N_P):
                 pred += Hx[kind, c] * x_p[c]
-                acc += Hx[kind, c] * f0[c]
+                acc += Hx[kind, c] * vec[0, c]
             pred += tbar * acc
             for s in range(n_f):
-                v = HxB[kind, force_of[s]] * jbar[s]
+                v = prods[HX_B, kind, force_of[s]] * jbar[s]
                 Hrow[r, N_P + s] = v
                 pred += v * x_f[s]
             for c in range(N_P):
-                Hrow[r, c] = Hx[kind, c] + tbar * HxA[kind, c]
+                Hrow[r, c] = Hx[kind, c] + tbar * prods[HX_A, kind, c]
             hpred[r] = pred
             for c in range(6):
-                Jrow[r, c] = tbar * HxG[kind, c]
+                Jrow[r, c] = tbar * prods[HX_G, kind, c]
             for c in range(8):
-                Frow[r, c] = tbar * HxB[kind, c]
+                Frow[r, c] = tbar * prods[HX_B, kind, c]
         elif kind < 10:
             k = kind - 7
             g = strain_gain[k]
@@ -579,7 +591,7 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, u_k: np.ndarray, u_rate: 
                 Hrow[r, N_P + s] = D_y[k, force_of[s]] * hbar[s] / g
             pred = 0.0
             for c in range(8):
-                pred += D_y[k, c] * y_bar[c]
+                pred += D_y[k, c] * vec[1, c]
             acc = 0.0
             for c in range(6):
                 acc += D_u[k, c] * (u_k[c] + tbar * u_rate[c])
@@ -591,19 +603,19 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, u_k: np.ndarray, u_rate: 
         else:
             k = kind - 10
             for c in range(N_P):
-                Hrow[r, c] = CA[k, c] + dq[k, c]
+                Hrow[r, c] = prods[C_A, k, c] + dq[k, c]
             for s in range(n_f):
-                Hrow[r, N_P + s] = CB[k, force_of[s]] * hbar[s]
+                Hrow[r, N_P + s] = prods[C_B, k, force_of[s]] * hbar[s]
             pred = 0.0
             acc = 0.0
             for c in range(N_P):
-                pred += C[k, c] * f0[c]
-                acc += C[k, c] * By[c]
+                pred += C[k, c] * vec[0, c]
+                acc += C[k, c] * vec[2, c]
             hpred[r] = pred + acc + q[k]
             for c in range(6):
-                Jrow[r, c] = CG[k, c]
+                Jrow[r, c] = prods[C_G, k, c]
             for c in range(8):
-                Frow[r, c] = CB[k, c]
+                Frow[r, c] = prods[C_B, k, c]
 
 
 @_jit
@@ -671,6 +683,9 @@ def run_filter(
     hk = np.empty(n_f)              # the forces' output basis at the step time
     hbar = np.empty(n_f)
     jbar = np.empty(n_f)
+    work = rows_work(order_of)
+    vec = np.empty((3, 8))
+    prods = np.empty((6, 8, 8))
     x_p = np.empty(N_P)
     x_f = np.empty(n_f)
     # the plant's linearisation (plant_maps, plant_drift) and the discretised model
@@ -704,7 +719,7 @@ def run_filter(
     sq_f = np.sqrt(f_var)
     for k in range(k0, k1):
         if first and k == k0:
-            top[:, :] = 0.0
+            top.fill(0.0)
             for i in range(N_P):
                 top[i, i] = 1.0
         else:
@@ -720,11 +735,11 @@ def run_filter(
             plant_drift(x_p, theta_p[k - 1], pv, s_f[k - 1], u_mid[k - 1], Minv, A, f0)
             discretise(x_p, x_f, A, B, f0, drum_theta[k - 1], drum_omega[k - 1], dt,
                        force_of, order_of, kind_of, drum_of, q_f, Qc_p, x_next, Phi_pp,
-                       Phi_pf, Q_pp, Q_pf, Bt, jf, hf, Adt, Bf, Jf, Mw)
+                       Phi_pf, Q_pp, Q_pf, Bt, jf, hf, Adt, Bf, Jf, Mw, work)
             predict(xs, P, d, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, q_f, dt, Bt, jf,
                     force_of, top, JP, rows, pp)
         compact_rows(drum_theta[k], drum_omega[k], 0.0, force_of, order_of, kind_of,
-                     drum_of, hk, hbar)
+                     drum_of, hk, hbar, work)
         if store:
             j = k - k0
             st_x[j] = xs
@@ -749,13 +764,14 @@ def run_filter(
         n_groups = 0
         if step_ptr[k + 1] > step_ptr[k]:
             plant_drift(x_p, theta_p[k], pv, s_f[k], u_k[k], Minv, A, f0)
-            maps = measurement_maps(x_p, theta_p[k], pv, s_f[k], A, B, G, f0)
+            Hx, D_y, D_u, C, q, dq = measurement_maps(x_p, theta_p[k], pv, s_f[k], A, B, G,
+                                                      prods)
         i = step_ptr[k]
         end = step_ptr[k + 1]
         while i < end:
             g = obs_group[i]
             n_s = 0
-            zsum[:] = 0.0
+            zsum.fill(0.0)
             while i < end and obs_group[i] == g:
                 if n_s < taus.shape[0]:
                     taus[n_s] = obs_tau[i]
@@ -768,7 +784,8 @@ def run_filter(
                 continue
             measurement_rows(x_p, x_f, u_k[k], u_rate[k], drum_theta[k], drum_omega[k],
                              force_of, order_of, kind_of, drum_of, group_kinds[g], nk,
-                             taus, n_s, strain_gain, maps, hbar, jbar, Hg, hg, Jg, Fg)
+                             taus, n_s, strain_gain, B, G, f0, Hx, D_y, D_u, C, q, dq,
+                             prods, hbar, jbar, work, vec, Hg, hg, Jg, Fg)
             m_group = m
             for r in range(nk):
                 kind = group_kinds[g, r]

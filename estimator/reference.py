@@ -40,6 +40,9 @@ class FilterpyEngine(Engine):
         jf = np.empty(n_f)
         hbar = np.empty(n_f)
         jbar = np.empty(n_f)
+        work = K.rows_work(self.order_of)
+        vec = np.empty((3, 8))
+        prods = np.empty((6, 8, 8))
         for prob in chunks:
             out = self._new_output(prob)
             mid = prob.n // 2
@@ -75,8 +78,8 @@ class FilterpyEngine(Engine):
                 if b > a:
                     A, B, G, f0_k = K.model_jacobians(x_p, prob.theta_p[i], self.pv,
                                                       prob.s_f[i], prob.u_k[i])
-                    maps = K.measurement_maps(x_p, prob.theta_p[i], self.pv, prob.s_f[i],
-                                              A, B, G, f0_k)
+                    Hx, D_y, D_u, C, q, dq = K.measurement_maps(
+                        x_p, prob.theta_p[i], self.pv, prob.s_f[i], A, B, G, prods)
                 groups = prob.obs_group[a:b]
                 for g in np.unique(groups):
                     sel = np.arange(a, b)[groups == g]
@@ -87,7 +90,8 @@ class FilterpyEngine(Engine):
                         x_p, x_f, prob.u_k[i], prob.u_rate[i], prob.drum_theta[i],
                         prob.drum_omega[i], self.force_of, self.order_of, self.kind_of,
                         self.drum_of, self.group_kinds[g], nk, taus, sel.size,
-                        self.strain_gain, maps, hbar, jbar, Hg, hg, Jg, Fg)
+                        self.strain_gain, B, G, f0_k, Hx, D_y, D_u, C, q, dq, prods, hbar,
+                        jbar, work, vec, Hg, hg, Jg, Fg)
                     for r in range(nk):
                         if not np.isfinite(self.kind_sd[self.group_kinds[g, r]]):
                             continue
@@ -108,7 +112,7 @@ class FilterpyEngine(Engine):
                     out.nis[i] = float(ekf.y @ np.linalg.solve(ekf.S, ekf.y))
                     out.rows[i] = len(rows_z)
                 K.compact_rows(prob.drum_theta[i], prob.drum_omega[i], 0.0, self.force_of,
-                               self.order_of, self.kind_of, self.drum_of, hf, jf)
+                               self.order_of, self.kind_of, self.drum_of, hf, jf, work)
                 out.forces[i] = K.forces_from_state(ekf.x[N_STATE:] * d[N_STATE:], hf,
                                                     self.force_of)
                 for j in range(8):
