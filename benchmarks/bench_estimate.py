@@ -7,6 +7,9 @@ Usage (from the repository root)::
 
 Without LOG it simulates plain-coal (seed 1, 120 s) into a temporary directory. Runs on
 one core: BLAS is limited to one thread, as the estimator's process does by default.
+Each figure is the best of ``--repeat`` runs, in process CPU time (what one core spends,
+the reader's decompression threads included; robust to other work on the machine) and
+in wall time.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ def main() -> None:
     ap.add_argument("--design", default="harmonic7-step-normal")
     ap.add_argument("--reference-s", type=float, default=10.0,
                     help="seconds of log for the (slow) filterpy engine")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each; the best counts")
     args = ap.parse_args()
     from estimator.pipeline import EstimateOptions, estimate_log
     from formats import LogReader, LogWriter
@@ -41,16 +45,23 @@ def main() -> None:
         # warm the numba caches (compilation is not what we measure)
         estimate_log(log, Path(tmp) / "warm", params,
                      EstimateOptions(design=args.design, smoother=True), overwrite=True)
+        def best(path: Path, opts: EstimateOptions) -> tuple[float, float, float]:
+            """(log duration, CPU s, wall s) of the best of args.repeat runs."""
+            cpu, wall = [], []
+            for _ in range(args.repeat):
+                t, c = time.perf_counter(), time.process_time()
+                r = estimate_log(path, Path(tmp) / "est", params, opts, overwrite=True)
+                cpu.append(time.process_time() - c)
+                wall.append(time.perf_counter() - t)
+            return r.duration_s, min(cpu), min(wall)
+
         with threadpool_limits(1):
             for smoother in (False, True):
-                t = time.perf_counter()
-                r = estimate_log(log, Path(tmp) / "est", params,
-                                 EstimateOptions(design=args.design, smoother=smoother),
-                                 overwrite=True)
-                wall = time.perf_counter() - t
+                dur, cpu, wall = best(log, EstimateOptions(design=args.design,
+                                                           smoother=smoother))
                 name = "smoother" if smoother else "filter  "
-                print(f"{name} {args.design}: {r.duration_s:.0f} s of log in {wall:.2f} s "
-                      f"= {r.duration_s / wall:.0f}x real time")
+                print(f"{name} {args.design}: {dur:.0f} s of log in {cpu:.2f} s CPU "
+                      f"({wall:.2f} s wall) = {dur / cpu:.0f}x real time")
             # the reference engine on a short slice of the same log
             short = Path(tmp) / "short.mcap"
             with LogReader(log) as reader:
@@ -67,14 +78,14 @@ def main() -> None:
                         data = {k: v for k, v in cols.data.items()
                                 if not k.startswith("header")}
                         w.write_columns(chans[topic], cols.log_time_ns, data)
+            cpus = {}
             for engine in ("numba", "filterpy"):
-                t = time.perf_counter()
-                r = estimate_log(short, Path(tmp) / f"ref-{engine}", params,
-                                 EstimateOptions(design=args.design, smoother=False,
-                                                 engine=engine), overwrite=True)
-                wall = time.perf_counter() - t
-                print(f"engine {engine:8} (filter, {r.duration_s:.0f} s): {wall:.2f} s "
-                      f"= {r.duration_s / wall:.0f}x real time")
+                dur, cpu, wall = best(short, EstimateOptions(design=args.design,
+                                                             smoother=False, engine=engine))
+                cpus[engine] = cpu
+                print(f"engine {engine:8} (filter, {dur:.0f} s): {cpu:.2f} s CPU "
+                      f"({wall:.2f} s wall) = {dur / cpu:.0f}x real time")
+            print(f"numba vs filterpy: {cpus['filterpy'] / cpus['numba']:.1f}x faster")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory {peak:.0f} MB")
 

@@ -532,8 +532,8 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, u_k: np.ndarray, u_rate: 
 
     ``kinds[:n_kinds]`` are row kinds (indices into MEASUREMENT_NAMES), ``taus[:n_s]``
     the sample offsets from the step time; ``B, G, f0_k`` the plant's linearisation and
-    ``Hx, ..., prods`` the measurement maps at the step (:func:`measurement_maps`); ``hbar, jbar`` (n_f), ``work`` (:func:`rows_work`) and
-    ``vec`` (3, 8) are scratch.
+    ``Hx, ..., prods`` the measurement maps at the step (:func:`measurement_maps`);
+    ``hbar, jbar`` (n_f), ``work`` (:func:`rows_work`) and ``vec`` (3, 8) are scratch.
     Fills ``Hrow[:n_kinds, :]`` with :math:`\partial h/\partial x` and ``hpred[:n_kinds]``
     with :math:`h(x)`, both averaged over the samples, and ``Jrow[:n_kinds, :]`` with
     :math:`\partial h/\partial u`: the known inputs are measured with noise, which the

@@ -260,19 +260,19 @@ class Engine:
                                        np.zeros_like(filt.sigma), filt.nis.copy(),
                                        filt.rows.copy(), filt.gated.copy(),
                                        filt.face_m.copy(), filt.drum_theta.copy())
-                prob = None
+                again: tuple[Problem, ChunkOutput] | None = None  # to filter again
                 for a, first, kept, gate_run in reversed(segs[c]):
                     b = min(a + seg, filt.k1)
                     if isinstance(kept, dict):
                         st = kept
                     else:
-                        if prob is None:
+                        if again is None:
                             prob = chunk_at(c)
-                            scratch = self._new_output(prob)
+                            again = (prob, self._new_output(prob))
                         ck = np.load(kept)
                         self.xs, self.P = ck[0].copy(), ck[1:].copy()
                         self.gate_run[:] = gate_run
-                        self._run(prob, a, b, scratch, store, first)
+                        self._run(again[0], a, b, again[1], store, first)
                         st = store
                     K.run_backward(b - a, a - filt.k0, lam, Lam, self.d, self.force_of,
                                    st["x"], st["hP"], st["top"], st["W"], st["Hw"], st["e"],

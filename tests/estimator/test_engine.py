@@ -8,11 +8,12 @@ import itertools
 import numpy as np
 import pytest
 
-from estimator.engine import Engine
+from estimator.engine import Engine, _store_bytes
 from estimator.noise import DEFAULT_TUNING
 from estimator.problem import Grid, build_problem
 from estimator.reference import FilterpyEngine
 from model.params import ShearerParams
+from model.plant import N_STATE
 from model.shaping import DESIGNS
 from tests.conftest import assert_close
 from tests.estimator.synthetic import T0_NS, generate
@@ -79,6 +80,29 @@ def test_recovers_known_forces_filter_and_smoother(params: ShearerParams, synthe
     # The smoother's sigma is calibrated: RMSE / mean sigma within [0.6, 1.6].
     ratio = rmse_s / sig_s[ss].mean(axis=0)
     assert ((ratio > 0.6) & (ratio < 1.6)).all(), ratio
+
+
+def test_smoother_filtering_again_from_checkpoints_equals_kept_stores(  # type: ignore[no-untyped-def]
+        params: ShearerParams, synthetic) -> None:
+    # The smoother keeps the forward pass's stores for the grid's last store_budget bytes
+    # of steps and filters the earlier segments again from checkpoints (state,
+    # covariance, gating runs): all kept, none kept and a mix must agree exactly.
+    span, _, grid = synthetic
+    probs = chunks(span, grid, params)
+    design = DESIGNS["harmonic7-step-normal"]
+
+    def smoothed(budget: int) -> list[np.ndarray]:
+        eng = Engine(params, design, NOISE, grid, params.strain.as_array(), segment=64,
+                     store_budget=budget)
+        res = list(eng.smooth(lambda i: probs[i], len(probs)))[::-1]
+        return [np.concatenate([getattr(r[k], f) for r in res])
+                for k in (0, 1) for f in ("forces", "sigma", "nis", "rows", "gated")]
+
+    per_step = _store_bytes(N_STATE + design.n_states, design.n_states)
+    kept = smoothed(2**40)
+    for budget in (0, 300 * per_step):
+        for a, b in zip(kept, smoothed(budget), strict=True):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_internal_model_principle_orders_the_designs(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
