@@ -36,8 +36,9 @@ VELOCITY_SCALE = 1e-3
 FORCE_SCALE = 1e3
 MAX_ROWS = 24
 #: Memory the smoother's forward pass may keep for the backward pass [bytes]: about 50 kB
-#: a step at the default design, so the last ~200 s of a log are not filtered twice.
-STORE_BUDGET = 512 * 2**20
+#: a step at the default design, so the last ~150 s of a log are not filtered twice (and
+#: an 8-hour shift stays well under 2 GB).
+STORE_BUDGET = 384 * 2**20
 
 ProgressFn = Callable[[float, float], None]
 
