@@ -26,6 +26,16 @@ Structure exploited (the per-step cost is the covariance algebra):
   covariance update is :math:`P \leftarrow P - W W^T` with :math:`W = P H^T L^{-T}`,
   symmetric by construction and :math:`O(n^2 m)`. (Joseph's form, which filterpy uses
   and our reference engine keeps, costs :math:`O(n^3)` here; both agree to rounding.)
+  :math:`W^T = L^{-1} (H P)` is a forward substitution (``L^{-1}`` is never formed);
+- the smoother outputs the forces only, so it needs :math:`h^T P^-` (8, n) of each
+  step, not :math:`P^-` (:func:`run_backward`).
+
+Cost model (measured, numba): one ``np.empty`` or array view inside the step loop costs
+an allocation or an atomic reference count, as much as a few hundred multiply-adds at
+these sizes. The step loop of :func:`run_filter` therefore works on arrays allocated
+once per call and indexes 2-D arrays in place; :math:`M^{-1}, B, G` depend on the step's
+orientations only and are formed once per step (:func:`plant_maps`) for both the
+update at the step and the transition that leaves it.
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ the target directory and renamed into place only when complete.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -20,7 +21,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from formats import LogReader, LogWriter
 from formats.atomic import AtomicOutput
@@ -330,13 +331,20 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
     smoothed: list[ChunkOutput | None] = [None] * n_chunks
     # One BLAS thread: numpy and scipy each load their own OpenBLAS, and small matrix
     # work interleaving the two ran many times slower with more threads.
-    with threadpool_limits(limits=1):
+    with _blas_threads().limit(limits=1):
         _run_chunks(engine, chunk_at, n_chunks, options.smoother, filtered, smoothed,
                     progress)
     gated = {GROUPS[g].topic: int(c) for g, c in enumerate(engine.gated_count) if c}
     outs = [f for f in filtered if f is not None]
     return EngineRun(grid, gains, outs, [s for s in smoothed if s is not None], dropped,
                      gated, reader.damage, times, nis_divergence(outs, grid))
+
+
+@functools.cache
+def _blas_threads() -> ThreadpoolController:
+    """The thread controls of the loaded BLAS libraries, found once per process (the scan
+    of the loaded libraries costs ~10 ms, a few percent of estimating a minute of log)."""
+    return ThreadpoolController()
 
 
 def _run_chunks(engine: Engine, chunk_at: Callable[[int], Any], n_chunks: int,
