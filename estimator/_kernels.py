@@ -256,7 +256,8 @@ def discretise(x_p: np.ndarray, x_f: np.ndarray, A: np.ndarray, B: np.ndarray,
     """
     n_f = x_f.shape[0]
     compact_rows(theta, omega, dt, force_of, order_of, kind_of, drum_of, hf, jf, work)
-    # jf = J(dt); hf is reused for the basis at mid-step (its J(dt/2) is not needed)
+    # jf = J(dt); then hf = H_f at mid-step (its J(dt/2), not needed, goes to Jf[0],
+    # which is filled below)
     compact_rows(theta, omega, 0.5 * dt, force_of, order_of, kind_of, drum_of, hf, Jf[0],
                  work)
     for i in range(N_P):
