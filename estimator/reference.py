@@ -14,7 +14,6 @@ from collections.abc import Iterator
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from model import measurement as meas
 from model.plant import N_STATE
 
 from . import _kernels as K
@@ -39,6 +38,11 @@ class FilterpyEngine(Engine):
         Fg = np.zeros((3, 8))
         hf = np.empty(n_f)
         jf = np.empty(n_f)
+        hbar = np.empty(n_f)
+        jbar = np.empty(n_f)
+        work = K.rows_work(self.order_of)
+        vec = np.empty((3, 8))
+        prods = np.empty((6, 8, 8))
         for prob in chunks:
             out = self._new_output(prob)
             mid = prob.n // 2
@@ -74,9 +78,8 @@ class FilterpyEngine(Engine):
                 if b > a:
                     A, B, G, f0_k = K.model_jacobians(x_p, prob.theta_p[i], self.pv,
                                                       prob.s_f[i], prob.u_k[i])
-                    Hx = meas.h_x_jacobian(prob.theta_p[i])
-                    D_y, D_u = meas.h_eps_jacobians(prob.theta_p[i], self.pv, prob.s_f[i])
-                    C, q, dq = meas.accel_map(x_p, prob.theta_p[i], self.pv)
+                    Hx, D_y, D_u, C, q, dq = K.measurement_maps(
+                        x_p, prob.theta_p[i], self.pv, prob.s_f[i], A, B, G, prods)
                 groups = prob.obs_group[a:b]
                 for g in np.unique(groups):
                     sel = np.arange(a, b)[groups == g]
@@ -84,12 +87,11 @@ class FilterpyEngine(Engine):
                     taus[: sel.size] = prob.obs_tau[sel]
                     nk = int(self.group_nk[g])
                     K.measurement_rows(
-                        x_p, x_f, prob.theta_p[i], prob.s_f[i], prob.u_k[i], prob.u_rate[i],
-                        prob.drum_theta[i], prob.drum_omega[i], self.pv, self.force_of,
-                        self.order_of, self.kind_of, self.drum_of, self.group_kinds[g], nk,
-                        taus, sel.size, self.strain_gain, A, B, G, f0_k, Hx, D_y, D_u, C, q,
-                        dq,
-                        Hg, hg, Jg, Fg)
+                        x_p, x_f, prob.u_k[i], prob.u_rate[i], prob.drum_theta[i],
+                        prob.drum_omega[i], self.force_of, self.order_of, self.kind_of,
+                        self.drum_of, self.group_kinds[g], nk, taus, sel.size,
+                        self.strain_gain, B, G, f0_k, Hx, D_y, D_u, C, q, dq, prods, hbar,
+                        jbar, work, vec, Hg, hg, Jg, Fg)
                     for r in range(nk):
                         if not np.isfinite(self.kind_sd[self.group_kinds[g, r]]):
                             continue
@@ -110,7 +112,7 @@ class FilterpyEngine(Engine):
                     out.nis[i] = float(ekf.y @ np.linalg.solve(ekf.S, ekf.y))
                     out.rows[i] = len(rows_z)
                 K.compact_rows(prob.drum_theta[i], prob.drum_omega[i], 0.0, self.force_of,
-                               self.order_of, self.kind_of, self.drum_of, hf, jf)
+                               self.order_of, self.kind_of, self.drum_of, hf, jf, work)
                 out.forces[i] = K.forces_from_state(ekf.x[N_STATE:] * d[N_STATE:], hf,
                                                     self.force_of)
                 for j in range(8):
