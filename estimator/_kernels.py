@@ -645,7 +645,9 @@ def run_filter(
     k0: int, k1: int, first: bool,
     xs: np.ndarray, P: np.ndarray, d: np.ndarray,
     dt: float, theta_p: np.ndarray, s_f: np.ndarray, u_mid: np.ndarray, u_k: np.ndarray,
-    drum_theta: np.ndarray, drum_omega: np.ndarray, pv: np.ndarray,
+    drum_theta: np.ndarray, drum_omega: np.ndarray,
+    theta_p0: np.ndarray, s_f0: float, u_mid0: np.ndarray, drum_theta0: np.ndarray,
+    drum_omega0: np.ndarray, pv: np.ndarray,
     force_of: np.ndarray, order_of: np.ndarray, kind_of: np.ndarray, drum_of: np.ndarray,
     q_f: np.ndarray, Qc_p: np.ndarray,
     step_ptr: np.ndarray, obs_group: np.ndarray, obs_tau: np.ndarray, obs_z: np.ndarray,
@@ -659,13 +661,14 @@ def run_filter(
 ) -> None:
     r"""Run the filter over steps ``[k0, k1)`` in place on ``(xs, P)``.
 
-    On entry ``(xs, P)`` is the posterior at step ``k0 - 1`` (or, with ``first``, the
-    prior at step ``k0``). Outputs (forces, 1-sigma, NIS, rows used, gated groups) are
-    written at the step indices; with ``store`` the priors and update factors are kept
-    for the smoother (:func:`run_backward`): the prior ``st_x``, :math:`h^T P^-` (8, n) in
-    ``st_hP`` with ``h`` the forces' output rows (the smoother needs the forces, not the
-    whole state: ``P^-`` itself is not kept), :math:`W^T = L^{-1} H P^-` in ``st_W[j, :m]``
-    and :math:`H_w = L^{-1} H` in ``st_Hw[j, :m]`` (m, n).
+    On entry ``(xs, P)`` is the posterior at step ``k0 - 1`` (or, with ``first``, the prior
+    at step ``k0``); ``theta_p0 .. drum_omega0`` are the inputs at step ``k0 - 1``, where
+    the transition into step ``k0`` starts. Outputs (forces, 1-sigma, NIS, rows used, gated
+    groups) are written at the step indices; with ``store`` the priors and update factors
+    are kept for the smoother (:func:`run_backward`): the prior ``st_x``, :math:`h^T P^-`
+    (8, n) in ``st_hP`` with ``h`` the forces' output rows (the smoother needs the forces,
+    not the whole state: ``P^-`` itself is not kept), :math:`W^T = L^{-1} H P^-` in
+    ``st_W[j, :m]`` and :math:`H_w = L^{-1} H` in ``st_Hw[j, :m]`` (m, n).
 
     Every array of the step loop is allocated here, once: allocation and array views
     inside the loop (reference counting is atomic) cost as much as the algebra. The
@@ -734,19 +737,24 @@ def run_filter(
             for i in range(N_P):
                 top[i, i] = 1.0
         else:
-            # The transition from step k - 1 (at k == 0 the index -1 is the slice's last
-            # step, as the engine has always passed it). Minv, B, G of step k - 1 are
-            # still those of the previous iteration's update, except at the first step.
-            if k == k0:
-                plant_maps(theta_p[k - 1], pv, s_f[k - 1], Minv, B, G)
+            # The transition from step k - 1 (given as the *0 inputs at k == k0). Minv,
+            # B, G of step k - 1 are still those of the previous iteration's update,
+            # except at the first step.
             for i in range(N_P):
                 x_p[i] = xs[i] * d[i]
             for s in range(n_f):
                 x_f[s] = xs[N_P + s] * d[N_P + s]
-            plant_drift(x_p, theta_p[k - 1], pv, s_f[k - 1], u_mid[k - 1], Minv, A, f0)
-            discretise(x_p, x_f, A, B, f0, drum_theta[k - 1], drum_omega[k - 1], dt,
-                       force_of, order_of, kind_of, drum_of, q_f, Qc_p, x_next, Phi_pp,
-                       Phi_pf, Q_pp, Q_pf, Bt, jf, hf, Adt, Bf, Jf, Mw, work)
+            if k == k0:
+                plant_maps(theta_p0, pv, s_f0, Minv, B, G)
+                plant_drift(x_p, theta_p0, pv, s_f0, u_mid0, Minv, A, f0)
+                discretise(x_p, x_f, A, B, f0, drum_theta0, drum_omega0, dt,
+                           force_of, order_of, kind_of, drum_of, q_f, Qc_p, x_next, Phi_pp,
+                           Phi_pf, Q_pp, Q_pf, Bt, jf, hf, Adt, Bf, Jf, Mw, work)
+            else:
+                plant_drift(x_p, theta_p[k - 1], pv, s_f[k - 1], u_mid[k - 1], Minv, A, f0)
+                discretise(x_p, x_f, A, B, f0, drum_theta[k - 1], drum_omega[k - 1], dt,
+                           force_of, order_of, kind_of, drum_of, q_f, Qc_p, x_next, Phi_pp,
+                           Phi_pf, Q_pp, Q_pf, Bt, jf, hf, Adt, Bf, Jf, Mw, work)
             predict(xs, P, d, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, q_f, dt, Bt, jf,
                     force_of, top, JP, rows, pp)
         compact_rows(drum_theta[k], drum_omega[k], 0.0, force_of, order_of, kind_of,

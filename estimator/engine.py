@@ -174,7 +174,7 @@ class Engine:
         K.run_filter(
             0, n_st, first, self.xs, self.P, self.d, self.grid.dt,
             prob.theta_p[i0:i1], prob.s_f[i0:i1], prob.u_mid[i0:i1], prob.u_k[i0:i1],
-            prob.drum_theta[i0:i1], prob.drum_omega[i0:i1], self.pv,
+            prob.drum_theta[i0:i1], prob.drum_omega[i0:i1], *prob.inputs_before(i0), self.pv,
             self.force_of, self.order_of, self.kind_of, self.drum_of, self.q_f, Qc,
             ptr - o0, prob.obs_group[o0:o1], prob.obs_tau[o0:o1], prob.obs_z[o0:o1],
             self.group_kinds, self.group_nk, self.kind_sd, self.strain_gain, self.gate,

@@ -98,10 +98,23 @@ class Problem:
     obs_tau: np.ndarray      # (n_obs,) seconds
     obs_z: np.ndarray        # (n_obs, 3)
     dropped_nan: dict[str, int] = field(default_factory=dict)
+    #: The transition's inputs at step ``k0 - 1`` (theta_p, s_f, u_mid, drum_theta,
+    #: drum_omega): the transition into step ``k0`` starts there.
+    before: tuple[np.ndarray, float, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def n(self) -> int:
         return self.k1 - self.k0
+
+    def inputs_before(self, i: int) -> tuple[np.ndarray, float, np.ndarray, np.ndarray,
+                                             np.ndarray]:
+        """The transition's inputs at the step before index ``i`` (of this problem)."""
+        if i > 0:
+            return (self.theta_p[i - 1], float(self.s_f[i - 1]), self.u_mid[i - 1],
+                    self.drum_theta[i - 1], self.drum_omega[i - 1])
+        if self.before is None:
+            raise ValueError(f"no inputs before step {self.k0}")
+        return self.before
 
 
 def _interp(t: np.ndarray, tt: np.ndarray, vv: np.ndarray) -> np.ndarray:
@@ -190,8 +203,9 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
     sample; :mod:`estimator.timebase` counts them).
     """
     span = {topic: _first_of_equal_times(cols) for topic, cols in span.items()}
-    N = k1 - k0
-    k = np.arange(k0, k1)
+    # the inputs from step k0 - 1 on: the transition into step k0 starts there
+    N = k1 - k0 + 1
+    k = np.arange(k0 - 1, k1)
     t_rel = k * grid.dt                              # seconds since t0
 
     def input_at(name: str, t: np.ndarray) -> np.ndarray:
@@ -224,6 +238,11 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
         v += input_at("d_dot", t_rel + f) / 11
     s_f = np.tanh(v / stiction_speed)
     face_m = input_at("face_m", t_rel)
+    before = (theta_p[0].copy(), float(s_f[0]), u_mid[0].copy(), drum_theta[0].copy(),
+              drum_omega[0].copy())
+    theta_p, s_f, u_mid, u_k, u_rate = theta_p[1:], s_f[1:], u_mid[1:], u_k[1:], u_rate[1:]
+    drum_theta, drum_omega, face_m = drum_theta[1:], drum_omega[1:], face_m[1:]
+    N = k1 - k0
 
     groups, taus, zs, steps = [], [], [], []
     dropped = _count_nonfinite(span, grid, k0, k1)
@@ -260,4 +279,4 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
         obs_z = np.zeros((0, 3))
     step_ptr = np.searchsorted(step_arr, np.arange(N + 1)).astype(np.int64)
     return Problem(k0, k1, theta_p, s_f, u_mid, u_k, u_rate, drum_theta, drum_omega, face_m,
-                   step_ptr, obs_group, obs_tau, obs_z, dropped)
+                   step_ptr, obs_group, obs_tau, obs_z, dropped, before)

@@ -52,8 +52,7 @@ class FilterpyEngine(Engine):
                     x_p = ekf.x[:N_STATE] * d[:N_STATE]
                     x_f = ekf.x[N_STATE:] * d[N_STATE:]
                     x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, _, _ = K.transition(
-                        x_p, x_f, prob.theta_p[i - 1], prob.s_f[i - 1], prob.u_mid[i - 1],
-                        prob.drum_theta[i - 1], prob.drum_omega[i - 1], self.grid.dt, self.pv,
+                        x_p, x_f, *prob.inputs_before(i), self.grid.dt, self.pv,
                         self.force_of, self.order_of, self.kind_of, self.drum_of, self.q_f, Qc)
                     Phi = np.eye(n)
                     Phi[:N_STATE, :N_STATE] = Phi_pp

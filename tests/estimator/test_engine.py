@@ -57,6 +57,26 @@ def test_engine_matches_filterpy_step_for_step(params: ShearerParams, synthetic)
     assert_close(ours.xs, ref.xs, rtol=0, atol=1e-9 * np.abs(ref.xs).max())
 
 
+def test_chunks_of_a_log_filter_as_the_whole(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
+    # The transition into a chunk's first step starts from the step before it, so the
+    # chunking (60 s in `shearer estimate`, 256 steps in the smoother's passes) leaves
+    # the estimate as it is but for each chunk's own plant noise (Qc_p at its middle
+    # step): 9e-7 of the forces' scale here. When that transition took the chunk's last
+    # step's inputs instead, it kicked the forces by 3 % at every chunk.
+    span, _, grid = synthetic
+    design = DESIGNS["harmonic7-step-normal"]
+
+    def filtered(probs: list) -> np.ndarray:  # type: ignore[type-arg]
+        eng = Engine(params, design, NOISE, grid, params.strain.as_array(), gating=False)
+        return np.concatenate([o.forces for o in eng.filter(iter(probs))])
+
+    whole = filtered([build_problem(span, grid, 0, grid.n_steps,
+                                    stiction_speed=params.skids.stiction_speed)])
+    parts = filtered(chunks(span, grid, params))
+    scale = np.abs(whole).max(axis=0)
+    assert_close(parts / scale, whole / scale, rtol=0, atol=1e-5)
+
+
 def test_recovers_known_forces_filter_and_smoother(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
     span, truth, grid = synthetic
     probs = chunks(span, grid, params)
