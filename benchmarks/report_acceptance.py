@@ -10,13 +10,14 @@ and the per-log and total tables are printed and written as JSON.
 Usage (from the repository root, virtualenv active)::
 
     nice -n 5 python benchmarks/report_acceptance.py [--work-dir /tmp/shearer-acceptance]
-        [--only shift12,demo21] [--resume] [--report-only] [--timing]
+        [--only shift12,demo21] [--resume] [--report-only | --reestimate] [--timing]
         [--demo-seeds 1,2,3 --plain-seeds 1,2,3 --shift-seeds 1,2,3,11]
 
 ``--resume`` reuses the per-log scores already in the work directory (each log's score is
 saved there as soon as it is done: ``NAME.score.json``); the logs, estimates and reports
 stay there too, for looking into a miss; ``--report-only`` reports again from them (after
-a change of the report alone: seconds instead of half an hour). ``--timing`` also times
+a change of the report alone: seconds instead of half an hour); ``--reestimate``
+estimates the kept logs again (after a change of the estimator). ``--timing`` also times
 the report of an 8-hour estimate, made as the slow test makes it (a 2-hour ``shift``
 estimate of seed 21 with the default parameters, repeated four times along the shift),
 with the figures and without.
@@ -91,10 +92,12 @@ def _many_picks_params(work: Path) -> Any:
     return load_params(path)
 
 
-def run_case(case: Case, work: Path, *, report_only: bool = False) -> dict[str, Any]:
+def run_case(case: Case, work: Path, *, report_only: bool = False,
+             reestimate: bool = False) -> dict[str, Any]:
     """Simulate, estimate, report one log; return its summary (with the score).
 
-    ``report_only``: the log and the estimate of an earlier run are reused.
+    ``report_only``: the log and the estimate of an earlier run are reused;
+    ``reestimate``: the log is reused and estimated again.
     """
     from estimator.pipeline import EstimateOptions, estimate_log
     from model.params import load_params
@@ -106,9 +109,10 @@ def run_case(case: Case, work: Path, *, report_only: bool = False) -> dict[str, 
     parquet = work / f"{case.name}.estimate.parquet"
     times: dict[str, float] = {}
     if not report_only:
-        t = time.perf_counter()
-        simulate(case.scenario, case.duration_s, case.seed, params, log, overwrite=True)
-        times["simulate_s"] = time.perf_counter() - t
+        if not reestimate:
+            t = time.perf_counter()
+            simulate(case.scenario, case.duration_s, case.seed, params, log, overwrite=True)
+            times["simulate_s"] = time.perf_counter() - t
         t = time.perf_counter()
         est = estimate_log(log, work / f"{case.name}.estimate", params,
                            EstimateOptions(design="harmonic7-odd"), overwrite=True)
@@ -295,6 +299,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="reuse NAME.score.json already in the work directory")
     ap.add_argument("--report-only", action="store_true",
                     help="report again from the logs and estimates in the work directory")
+    ap.add_argument("--reestimate", action="store_true",
+                    help="estimate again from the logs in the work directory, then report")
     ap.add_argument("--timing", action="store_true", help="also time an 8-hour report")
     ap.add_argument("--no-cases", action="store_true", help="only --timing")
     for kind, default in (("demo", DEMO_SEEDS), ("plain", PLAIN_SEEDS), ("shift", SHIFT_SEEDS)):
@@ -317,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
             r = json.loads(saved.read_text())
         else:
             print(f"[{time.strftime('%H:%M:%S')}] {case.name} ...", flush=True)
-            r = run_case(case, work, report_only=args.report_only)
+            r = run_case(case, work, report_only=args.report_only, reestimate=args.reestimate)
             saved.write_text(json.dumps(r, indent=1))
             print(f"[{time.strftime('%H:%M:%S')}] {case.name} done {r['times']}", flush=True)
         results.append(r)
