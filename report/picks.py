@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -138,17 +139,21 @@ def imbalance(revs: Revolutions, roles: RevolutionRoles,
         v_mean = revs.mean["v"]
         with np.errstate(divide="ignore", invalid="ignore"):
             wobble = np.where(np.abs(v_mean) > 1e-3, revs.coef["v"][:, 1] / v_mean, 0.0)
+    for m, direction, lead in _role_masks(roles):
+        S = templates(params, drum=revs.drum, direction=direction, leading=lead,
+                      n_orders=1).T_c[1]
+        b, b2 = feed_coupling(params, drum=revs.drum, direction=direction, leading=lead)
+        z[m] = (c1[m] / T[m] - b * wobble[m] - b2 * np.conj(wobble[m])) / S
+    return z
+
+
+def _role_masks(roles: RevolutionRoles) -> Iterator[tuple[NDArray[np.bool_], float, bool]]:
+    """The cutting revolutions of each drum role (travel direction, leading or not)."""
     for direction in (1, -1):
         for lead in (True, False):
             m = roles.cutting & (roles.direction == direction) & (roles.leading == lead)
-            if not m.any():
-                continue
-            S = templates(params, drum=revs.drum, direction=float(direction),
-                          leading=lead, n_orders=1).T_c[1]
-            b, b2 = feed_coupling(params, drum=revs.drum, direction=float(direction),
-                                  leading=lead)
-            z[m] = (c1[m] / T[m] - b * wobble[m] - b2 * np.conj(wobble[m])) / S
-    return z
+            if m.any():
+                yield m, float(direction), lead
 
 
 #: Systematic error of the order-3 phase of a lost pick's step [rad] (tuning seeds:
@@ -180,14 +185,10 @@ def imbalance3(revs: Revolutions, roles: RevolutionRoles,
     z = np.full(revs.n, complex(np.nan, np.nan))
     T = revs.mean["T_c"]
     c3 = revs.coef["F_x"][:, 3]
-    for direction in (1, -1):
-        for lead in (True, False):
-            m = roles.cutting & (roles.direction == direction) & (roles.leading == lead)
-            if not m.any():
-                continue
-            S = templates(params, drum=revs.drum, direction=float(direction),
-                          leading=lead, n_orders=3).F_x[3]
-            z[m] = c3[m] / T[m] / S
+    for m, direction, lead in _role_masks(roles):
+        S = templates(params, drum=revs.drum, direction=direction, leading=lead,
+                      n_orders=3).F_x[3]
+        z[m] = c3[m] / T[m] / S
     return z
 
 
