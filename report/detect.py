@@ -4,7 +4,9 @@ Out-of-seam detection runs first: rock in a drum moves its load round the drum a
 changes its mean torque, so revolutions in an out-of-seam episode (and
 :data:`SEAM_MARGIN_REVS` either side) are kept from the pick-failure detector, whose
 imbalance is normalised by that torque. Pick-failure detection then uses full-web
-cutting at working speed only (:mod:`report.passes`).
+cutting at working speed (:mod:`report.passes`) and the late sump-in before it, where
+the drum engages at least :attr:`PickSettings.sump_engagement` of the web: picks lost at
+a face end are told apart there by their time (:func:`report.picks.detect_pick_failures`).
 """
 
 from __future__ import annotations
@@ -101,15 +103,20 @@ def detect(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
     found: dict[str, list[PickFailure]] = {}
     for drum, r in revs.items():
         ro = roles[drum]
-        usable = ro.steady.copy()
+        seam_free = np.ones(r.n, dtype=bool)
         for ep in episodes:
             if ep.drum == drum:
-                usable[max(0, ep.first_rev - SEAM_MARGIN_REVS):ep.last_rev
-                       + SEAM_MARGIN_REVS + 1] = False
+                seam_free[max(0, ep.first_rev - SEAM_MARGIN_REVS):ep.last_rev
+                          + SEAM_MARGIN_REVS + 1] = False
+        usable = ro.steady & seam_free
         z = imbalance(r, ro, params)
         z3 = imbalance3(r, ro, params) if order3 and r.coef["F_x"].shape[1] > 3 else None
+        st = pick_settings or PickSettings()
+        sump = (ro.cutting & ro.even_speed & ~ro.full_web & (ro.pass_index >= 0)
+                & (ro.engagement >= st.sump_engagement) & seam_free)
         picks, sigma = detect_pick_failures(z, usable, ro.pass_index, drum, lacing, z3=z3,
-                                            settings=pick_settings)
+                                            sump=sump, engagement=ro.engagement,
+                                            settings=st)
         zs[drum], usable_all[drum], sigmas[drum], found[drum] = z, usable, sigma, picks
         for pf in picks:
             events.append(ReportEvent(

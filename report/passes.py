@@ -5,9 +5,10 @@ gate ends); the drum at the front in the travel direction leads (ranged to the r
 the other trails (at the floor). A pass may start with a sump-in: the machine runs at
 reduced speed along the snake while the web engagement tapers in, so the leading drum
 cuts the full web only once the machine reaches cutting speed and the trailing drum one
-drum spacing later (it follows the snake at that distance). Only full-web revolutions
-feed the pick-failure detector: a drum that cuts a part of the web shows only the lost
-picks of the lines it engages.
+drum spacing later (it follows the snake at that distance). The pick-failure detector
+works on full-web revolutions and on the late sump-in, whose engaged share of the web
+(:attr:`RevolutionRoles.engagement`) tells which lines, and so which lost picks, it
+sees.
 """
 
 from __future__ import annotations
@@ -82,6 +83,10 @@ class RevolutionRoles:
     steady: NDArray[np.bool_]       # full web, at working speed, load near its local level
     even_speed: NDArray[np.bool_]   # in the coal (light loads too), speed not ramping
     slow: NDArray[np.bool_]         # below the sump-in speed share of the cutting speed
+    #: Share of the web the drum engages, from the snake (1 at full web, 0 outside a
+    #: pass): it tapers in linearly over ``[shift].snake_length`` up to where the drum
+    #: cuts the full web.
+    engagement: NDArray[np.float64]
 
 
 def drum_spacing_m(params: ShearerParams) -> float:
@@ -137,7 +142,9 @@ def roles_of(revs: Revolutions, passes: list[Pass], params: ShearerParams) -> Re
     pass_index = np.full(n, -1, dtype=np.int64)
     direction = np.zeros(n, dtype=np.int64)
     full_web = np.zeros(n, dtype=bool)
+    engagement = np.zeros(n)
     spacing = drum_spacing_m(params)
+    snake = max(params.shift.snake_length, 1e-3)
     for p in passes:
         m = (t >= p.start_ns) & (t <= p.end_ns)
         pass_index[m] = p.index
@@ -147,6 +154,9 @@ def roles_of(revs: Revolutions, passes: list[Pass], params: ShearerParams) -> Re
         if not lead and p.full_web_face_m != p.face_start_m:
             start = p.full_web_face_m + p.direction * spacing
         full_web[m] = p.direction * (revs.face_m[m] - start) >= 0.0
+        to_go = p.direction * (start - revs.face_m[m]) if p.full_web_face_m != p.face_start_m \
+            else np.zeros(int(m.sum()))
+        engagement[m] = np.clip(1.0 - to_go / snake, 0.0, 1.0)
     v_cut = params.haulage.cut_speed
     moving = (np.sign(revs.haul_m_s) == direction) & (
         np.abs(revs.haul_m_s) > STOPPED_FRACTION * v_cut)
@@ -165,7 +175,7 @@ def roles_of(revs: Revolutions, passes: list[Pass], params: ShearerParams) -> Re
               & _near_local_level(np.abs(revs.mean["T_c"]), cutting)
               & ~_entries(revs.t_mid_ns, cutting))
     return RevolutionRoles(pass_index, direction, leading & (direction != 0), cutting,
-                           cutting & full_web, steady, even, ~fast)
+                           cutting & full_web, steady, even, ~fast, engagement)
 
 
 def _entries(t_ns: NDArray[np.int64], cutting: NDArray[np.bool_]) -> NDArray[np.bool_]:

@@ -80,12 +80,22 @@ class PickSettings:
     #: A step must keep this share of the threshold once re-estimated with the
     #: revolutions after it (confirmation) [-].
     confirm_fraction: float = 0.5
-    #: Uncertainty of the imbalance level across a change of drum role (templates of
-    #: the leading and trailing drum differ) [share of the level].
-    role_change_sd: float = 0.12
+    #: Uncertainty of the imbalance level across a change of drum role (the coal's
+    #: layering loads the roof and floor sweeps differently) [share of the level]:
+    #: 0.10 rms over the 14 passes with no loss between them of the tuning and
+    #: development shift seeds (0.25 with the plain chip law's templates).
+    role_change_sd: float = 0.10
     #: Imbalance a healthy drum may show (pick-to-pick differences, estimator bias)
     #: [share of the web].
     healthy_sd: float = 0.002
+    #: Sump-in revolutions count from this engaged share of the web on [-] ...
+    sump_engagement: float = 0.8
+    #: ... when there are at least this many before the full web [revolutions].
+    min_sump_revs: int = 24
+    #: Uncertainty of the imbalance level between the late sump-in and the full web of
+    #: one pass (feed and engagement change, the role does not) [share of the level]:
+    #: 0.09 rms over 13 such passes of the tuning and development shift seeds.
+    sump_change_sd: float = 0.09
 
     def __post_init__(self) -> None:
         if self.glr_threshold <= 0 or self.min_step < 0 or not self.windows:
@@ -121,7 +131,7 @@ def imbalance(revs: Revolutions, roles: RevolutionRoles,
     r"""The drum's imbalance :math:`z_n` per revolution (NaN where it does not cut).
 
     .. math::
-        z_n = \frac{c_1^{T}/\bar T_c - \beta\,\epsilon - \beta_2\,\bar\epsilon}{S_1^{T}},
+        z_n = e_n\,\frac{c_1^{T}/\bar T_c - \beta\,\epsilon - \beta_2\,\bar\epsilon}{S_1^{T}},
         \qquad \epsilon = c_1^{v}/\bar v,
 
     the torque's order-1 coefficient over the mean torque, less what the drum axis's
@@ -130,6 +140,12 @@ def imbalance(revs: Revolutions, roles: RevolutionRoles,
     template of the drum's role (:mod:`report.signature`). The torque is the estimate's
     best-determined load (the drive torque measures it nearly directly) and its template
     does not depend on the radial force ratio, which grows with wear.
+
+    In a sump-in the drum engages the share :math:`e_n` of the web
+    (:attr:`RevolutionRoles.engagement`), and the mean torque only that share's: the
+    factor :math:`e_n` makes :math:`z_n` the lost picks' shares of the whole web, for
+    the picks on the lines engaged (:func:`unengaged`). The template there is taken at
+    the revolution's feed.
     """
     z = np.full(revs.n, complex(np.nan, np.nan))
     T = revs.mean["T_c"]
@@ -140,11 +156,48 @@ def imbalance(revs: Revolutions, roles: RevolutionRoles,
         with np.errstate(divide="ignore", invalid="ignore"):
             wobble = np.where(np.abs(v_mean) > 1e-3, revs.coef["v"][:, 1] / v_mean, 0.0)
     for m, direction, lead in _role_masks(roles):
-        S = templates(params, drum=revs.drum, direction=direction, leading=lead,
-                      n_orders=1).T_c[1]
+        S = _template(revs, roles, params, m, direction, lead, "T_c", 1)
         b, b2 = feed_coupling(params, drum=revs.drum, direction=direction, leading=lead)
         z[m] = (c1[m] / T[m] - b * wobble[m] - b2 * np.conj(wobble[m])) / S
-    return z
+    return np.asarray(z * roles.engagement, dtype=np.complex128)
+
+
+def _template(revs: Revolutions, roles: RevolutionRoles, params: ShearerParams,
+              m: NDArray[np.bool_], direction: float, lead: bool, quantity: str,
+              order: int) -> NDArray[np.complex128]:
+    """The template of ``quantity`` at drum order ``order`` for the revolutions ``m``.
+
+    At the nominal feed at full web; in a sump-in interpolated in the feed between the
+    sump-in's and the nominal one.
+    """
+    def at(feed_ratio: float) -> complex:
+        t = templates(params, drum=revs.drum, direction=direction, leading=lead,
+                      n_orders=order, feed_ratio=feed_ratio)
+        return complex(t.of(quantity)[order])
+
+    S1 = at(1.0)
+    out = np.full(int(m.sum()), S1, dtype=complex)
+    sump = ~roles.full_web[m]
+    if sump.any():
+        f0 = params.haulage.sump_speed_ratio
+        S0 = at(f0)
+        nominal = params.haulage.cut_speed / params.drum.speed
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.abs(revs.haul_m_s[m]) / np.abs(revs.speed_rad_s[m]) / nominal
+        f = np.clip(np.nan_to_num(f, nan=1.0), f0, 1.0)
+        w = (f - f0) / max(1.0 - f0, 1e-9)
+        out[sump] = (S0 + w * (S1 - S0))[sump]
+    return out
+
+
+def unengaged(picks: LacingPicks, engagement: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Share of each pick's line not yet engaged, per revolution: ``(n, n_picks)``.
+
+    The web engages from the face side (:mod:`sim.lacing`): a line from ``a0`` to
+    ``a0 + s`` is engaged by the part of the web engaged beyond ``a0``.
+    """
+    g = (engagement[:, None] - picks.start[None, :]) / picks.width[None, :]
+    return np.asarray(1.0 - np.clip(g, 0.0, 1.0), dtype=np.float64)
 
 
 def _role_masks(roles: RevolutionRoles) -> Iterator[tuple[NDArray[np.bool_], float, bool]]:
@@ -160,9 +213,9 @@ def _role_masks(roles: RevolutionRoles) -> Iterator[tuple[NDArray[np.bool_], flo
 #: 0.27 rad rms over 17 losses).
 ANGLE3_SD_RAD = 0.3
 #: Uncertainty of the order-3 imbalance level across a change of drum role [share of
-#: the level]: the order-3 templates of the two roles agree far less than order 1's (the
-#: tuning seeds' passes with no loss between them: 0.33-0.75 of the level, 0.51 rms).
-ROLE_CHANGE3_SD = 0.5
+#: the level]: far more than order 1's (the tuning and development seeds' passes with
+#: no loss between them: 0.33 rms; 0.39 with the plain chip law's templates).
+ROLE_CHANGE3_SD = 0.35
 #: Least fall of the two-order normalised residual for which one more lost pick
 #: explains a step better (:func:`_match`) [-].
 SPLIT_GAIN = 8.0
@@ -186,10 +239,8 @@ def imbalance3(revs: Revolutions, roles: RevolutionRoles,
     T = revs.mean["T_c"]
     c3 = revs.coef["F_x"][:, 3]
     for m, direction, lead in _role_masks(roles):
-        S = templates(params, drum=revs.drum, direction=direction, leading=lead,
-                      n_orders=3).F_x[3]
-        z[m] = c3[m] / T[m] / S
-    return z
+        z[m] = c3[m] / T[m] / _template(revs, roles, params, m, direction, lead, "F_x", 3)
+    return np.asarray(z * roles.engagement, dtype=np.complex128)
 
 
 def _noise_var(z: ComplexArray) -> float:
@@ -386,6 +437,8 @@ def _segment_end(cuts: list[tuple[int, int]], k: int) -> int:
 def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
                          segment: NDArray[np.int64], drum: str, picks: LacingPicks, *,
                          z3: ComplexArray | None = None,
+                         sump: NDArray[np.bool_] | None = None,
+                         engagement: NDArray[np.float64] | None = None,
                          settings: PickSettings | None = None,
                          ) -> tuple[list[PickFailure], float]:
     """Detect lost picks of one drum.
@@ -410,6 +463,12 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
     drum : str
     picks : LacingPicks
         The drum's lacing, for the matching pick.
+    sump, engagement : (n,) bool, (n,) float, optional
+        Sump-in revolutions the detector may use besides (late in the sump-in, the
+        speed even) and every revolution's engaged share of the web
+        (:attr:`RevolutionRoles.engagement`); ``z`` there on the full web's scale
+        (:func:`imbalance`). Picks lost just before a pass's full web are then told
+        apart by their time (:func:`_sump_in`).
     z3 : (n,) complex, optional
         The order-3 imbalance (:func:`imbalance3`): not for detecting, for telling which
         picks a step means (two picks lost in one stop can add up to one pick's step
@@ -422,6 +481,8 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
     """
     st = settings or PickSettings()
     idx = np.flatnonzero(usable & np.isfinite(z))
+    sump_idx = (np.flatnonzero(sump & ~usable & np.isfinite(z)) if sump is not None
+                else np.zeros(0, dtype=np.int64))
     x = z[idx]
     x3 = None if z3 is None else z3[idx]
     if x3 is not None and not np.isfinite(x3).all():
@@ -444,39 +505,44 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
     level3, level3_var = 0.0 + 0.0j, 0.0
     first = True
     for (a, b), kappa, steps in zip(cuts, kappas, seg_steps, strict=True):
-        head_end = min(steps[0].onset if steps else b, a + st.refine_revs)
-        head = x[a:head_end]
-        if head.size >= st.min_baseline_revs:
-            # The segment's first level: the later half of its head (what follows the
-            # start of a pass is least settled), confirmed by the earlier half.
-            late = head[head.size // 2:]
-            sys_var = (st.role_change_sd * abs(level)) ** 2 + st.healthy_sd ** 2 * first
-            d = complex(late.mean() - level)
-            v = var * float(kappa(late.size)) / late.size + level_var + sys_var
-            early = complex(head[:head.size // 2].mean() - level)
-            kept = float(np.real(np.conj(d) * early)) / max(abs(d) ** 2, 1e-30)
-            if abs(d) ** 2 / v > st.glr_threshold and abs(d) > st.min_step and kept > 0.5:
-                m = np.arange(1, head.size + 1)
-                v_m = var * kappa(m) / m + level_var + sys_var
-                lam_m = np.abs(np.cumsum(head) / m - level) ** 2 / v_m
-                hit = np.flatnonzero((lam_m > st.glr_threshold) & (m >= 2))
-                det = a + (int(hit[0]) if hit.size else head.size - 1)
-                obs3 = None
-                if x3 is not None:
-                    late3 = x3[a + head.size // 2:head_end]
-                    sys3 = (ROLE_CHANGE3_SD * abs(level3)) ** 2 + st.healthy_sd ** 2 * first
-                    obs3 = (complex(late3.mean() - level3),
-                            var3 * float(kappa(late3.size)) / late3.size + level3_var + sys3)
-                events += _events(drum, int(idx[a]), int(idx[det]), d, v, obs3, picks, lost,
-                                  n_tests, st)
+        change_sd = st.role_change_sd
+        ks = sump_idx[(segment[sump_idx] == seg[a]) & (sump_idx < idx[a])]
+        if ks.size >= st.min_sump_revs and engagement is not None:
+            zs3 = None if z3 is None else z3[ks]
+            if zs3 is not None and not np.isfinite(zs3).all():
+                zs3 = None
+            found = _sump_in(z[ks], zs3, engagement[ks], picks, events, var, kappa, st)
+            if found is not None:
+                # The late sump-in is a segment of its own: its first level against the
+                # previous pass's last, its steps, and its last level is what the full
+                # web starts from (same role: only feed and engagement change).
+                use, xs, xs3, var_s, s_steps = found
+                ks = ks[use]
+                head = _Head(level, level_var, level3, level3_var,
+                             (st.role_change_sd * abs(level)) ** 2
+                             + st.healthy_sd ** 2 * first,
+                             (ROLE_CHANGE3_SD * abs(level3)) ** 2 + st.healthy_sd ** 2 * first)
+                events += head.events(xs, xs3, 0, s_steps[0].onset, ks, var_s, var3, kappa,
+                                      drum, picks, lost, n_tests, st)
+                for stp in s_steps:
+                    events += _step_events(stp, xs3, var3, kappa, ks, drum, picks, lost,
+                                           n_tests, st)
+                tail_at = slice(max(s_steps[-1].onset + 1, xs.shape[0] - st.refine_revs),
+                                xs.shape[0])
+                level = complex(xs[tail_at].mean())
+                level_var = var_s * float(kappa(xs[tail_at].size)) / xs[tail_at].size
+                if xs3 is not None:
+                    level3 = complex(xs3[tail_at].mean())
+                    level3_var = var3 * float(kappa(xs3[tail_at].size)) / xs3[tail_at].size
+                first = False
+                change_sd = st.sump_change_sd
+        head = _Head(level, level_var, level3, level3_var,
+                     (change_sd * abs(level)) ** 2 + st.healthy_sd ** 2 * first,
+                     (ROLE_CHANGE3_SD * abs(level3)) ** 2 + st.healthy_sd ** 2 * first)
+        events += head.events(x, x3, a, steps[0].onset if steps else b, idx, var, var3, kappa,
+                              drum, picks, lost, n_tests, st)
         for stp in steps:
-            obs3 = None
-            if x3 is not None:
-                n_pre, n_post = stp.pre.stop - stp.pre.start, stp.post.stop - stp.post.start
-                obs3 = (complex(x3[stp.post].mean() - x3[stp.pre].mean()),
-                        var3 * (float(kappa(n_post)) / n_post + float(kappa(n_pre)) / n_pre))
-            events += _events(drum, int(idx[stp.onset]), int(idx[stp.detect]), stp.step,
-                              stp.var, obs3, picks, lost, n_tests, st)
+            events += _step_events(stp, x3, var3, kappa, idx, drum, picks, lost, n_tests, st)
         last = steps[-1].onset + 1 if steps else a
         tail_at = slice(max(last, b - st.refine_revs), b)
         tail = x[tail_at]
@@ -489,6 +555,109 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
             first = False
     events.sort(key=lambda e: e.onset_rev)
     return events, sigma
+
+
+@dataclass(frozen=True, slots=True)
+class _Head:
+    """The level a segment starts from: the previous one's, and what the change of
+    role (or of engagement) adds to its uncertainty, at orders 1 and 3."""
+
+    level: complex
+    level_var: float
+    level3: complex
+    level3_var: float
+    sys_var: float
+    sys3_var: float
+
+    def events(self, x: ComplexArray, x3: ComplexArray | None, a: int, first_step: int,
+               idx: NDArray[np.int64], var: float, var3: float, kappa: _Kappa, drum: str,
+               picks: LacingPicks, lost: set[int], n_tests: float,
+               st: PickSettings) -> list[PickFailure]:
+        """Lost picks between the previous level and the head of ``x[a:]``, which ends at
+        its first step ``first_step`` (``idx`` maps to revolutions)."""
+        head_end = min(first_step, a + st.refine_revs)
+        head = x[a:head_end]
+        if head.size < st.min_baseline_revs:
+            return []
+        # The segment's first level: the later half of its head (what follows the
+        # start of a pass is least settled), confirmed by the earlier half.
+        late = head[head.size // 2:]
+        d = complex(late.mean() - self.level)
+        v = var * float(kappa(late.size)) / late.size + self.level_var + self.sys_var
+        early = complex(head[:head.size // 2].mean() - self.level)
+        kept = float(np.real(np.conj(d) * early)) / max(abs(d) ** 2, 1e-30)
+        if not (abs(d) ** 2 / v > st.glr_threshold and abs(d) > st.min_step and kept > 0.5):
+            return []
+        m = np.arange(1, head.size + 1)
+        v_m = var * kappa(m) / m + self.level_var + self.sys_var
+        lam_m = np.abs(np.cumsum(head) / m - self.level) ** 2 / v_m
+        hit = np.flatnonzero((lam_m > st.glr_threshold) & (m >= 2))
+        det = a + (int(hit[0]) if hit.size else head.size - 1)
+        obs3 = None
+        if x3 is not None:
+            late3 = x3[a + head.size // 2:head_end]
+            obs3 = (complex(late3.mean() - self.level3),
+                    var3 * float(kappa(late3.size)) / late3.size + self.level3_var
+                    + self.sys3_var)
+        return _events(drum, int(idx[a]), int(idx[det]), d, v, obs3, picks, lost, n_tests, st)
+
+
+def _step_events(stp: _Step, x3: ComplexArray | None, var3: float, kappa: _Kappa,
+                 idx: NDArray[np.int64], drum: str, picks: LacingPicks, lost: set[int],
+                 n_tests: float, st: PickSettings) -> list[PickFailure]:
+    """The lost picks of one step found inside a segment."""
+    obs3 = None
+    if x3 is not None:
+        n_pre, n_post = stp.pre.stop - stp.pre.start, stp.post.stop - stp.post.start
+        obs3 = (complex(x3[stp.post].mean() - x3[stp.pre].mean()),
+                var3 * (float(kappa(n_post)) / n_post + float(kappa(n_pre)) / n_pre))
+    return _events(drum, int(idx[stp.onset]), int(idx[stp.detect]), stp.step, stp.var, obs3,
+                   picks, lost, n_tests, st)
+
+
+def _sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.float64],
+             picks: LacingPicks, known: list[PickFailure], var: float, kappa: _Kappa,
+             st: PickSettings,
+             ) -> tuple[NDArray[np.int64], ComplexArray, ComplexArray | None, float,
+                        list[_Step]] | None:
+    """The late sump-in before a pass's full web, if it shows steps of the imbalance.
+
+    A pick lost there, or during the stop at the face end before it, would otherwise
+    add to another in one step across the change of role, where two picks can cancel
+    or pass for one; in the sump-in it shows at its own time.
+
+    A drum that cuts part of the web shows only the lost picks of the lines it engages
+    (:func:`imbalance`): the picks already found lost (``known``) add what their lines
+    do not yet engage, so the series is on the full web's scale. That needs their
+    lines: where a found pick's candidates sit on different lines, only the revolutions
+    after all of those lines engage are used (a wrong line engaging looks like a
+    step). The sump-in's noise is its own (a slower feed), never below half the full
+    web's (a guard for a short series).
+
+    Returns the revolutions used (indices into ``zs``), the corrected series there at
+    orders 1 and 3, its noise variance and its steps.
+    """
+    e_min = st.sump_engagement
+    lost_j: list[int] = []
+    for pf in known:
+        cands = [c for c, _ in pf.candidates] or [pf.pick_index]
+        if np.unique(picks.start[cands]).size > 1:
+            e_min = max(e_min, float(np.max(picks.start[cands] + picks.width[cands])))
+        lost_j.append(pf.pick_index)
+    use = np.flatnonzero(e >= e_min)
+    if use.size < st.min_sump_revs:
+        return None
+    j = np.array(lost_j, dtype=np.int64)
+    miss = unengaged(picks, e[use])[:, j]
+    xs = zs[use] + miss @ (picks.share[j] * np.exp(1j * picks.angle_rad[j]))
+    xs3 = None if zs3 is None else (
+        zs3[use] + miss @ (picks.share[j] * np.exp(3j * picks.angle_rad[j])))
+    var_s = max(_noise_var(xs), 0.5 * var)
+    C = np.concatenate(([0.0 + 0.0j], np.cumsum(xs)))
+    steps = _segment_steps(C, xs, 0, xs.shape[0], var_s, kappa, st)
+    if not steps:
+        return None
+    return use, xs, xs3, var_s, steps
 
 
 def _events(drum: str, onset: int, detect: int, step: complex, var_step: float,
@@ -565,6 +734,8 @@ def _match(step: complex, var_step: float, obs3: tuple[complex, float] | None,
             return [(*best1, step)]
         for k in (2, 3):
             combos = _combinations(cand, k)
+            if combos.shape[0] == 0:
+                break
             r = resid(combos, step, s3)
             i = int(np.argmin(r))
             if r[i] < best_r:
@@ -578,6 +749,8 @@ def _match(step: complex, var_step: float, obs3: tuple[complex, float] | None,
         score = best_r
         for k in (2, 3):
             combos = _combinations(cand, k)
+            if combos.shape[0] == 0:
+                break
             r = resid(combos, step, s3)
             i = int(np.argmin(r))
             if r[i] + SPLIT_GAIN * (k - 1) < score:
@@ -595,4 +768,5 @@ def _match(step: complex, var_step: float, obs3: tuple[complex, float] | None,
 
 
 def _combinations(cand: NDArray[np.int64], k: int) -> NDArray[np.int64]:
-    return np.array(list(itertools.combinations(cand.tolist(), k)), dtype=np.int64)
+    return np.array(list(itertools.combinations(cand.tolist(), k)),
+                    dtype=np.int64).reshape(-1, k)

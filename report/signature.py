@@ -45,6 +45,7 @@ part of the angle error (:data:`ANGLE_SD_RAD`, measured on the tuning seeds).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -76,32 +77,101 @@ class Templates:
 
 
 def templates(params: ShearerParams, *, drum: str, direction: float, leading: bool,
-              n_orders: int = 6) -> Templates:
-    """:math:`S_k` for a drum in a role (``direction`` +1 towards +x, -1 back).
+              n_orders: int = 6, share: float | None = None,
+              feed_ratio: float = 1.0) -> Templates:
+    r""":math:`S_k` for a drum in a role (``direction`` +1 towards +x, -1 back).
 
     ``R`` and the bench come from ``[drum]`` and ``[seam]``: the trailing drum's centre
     sits a radius above the floor, the bench the leading drum leaves a diameter below the
     roof, so :math:`s_b = (H - D - R)/R`.
+
+    The pick's force is the simulator's (:func:`_pick_force`): the chip at the nominal
+    feed, faded by breakout where the trailing drum's picks rise to the bench, plus the
+    edge force, which does not grow with the chip once the tip is buried. Neither is
+    linear in the feed, so the change a lost pick makes is computed as it happens (its
+    partner's load at twice the feed less both picks' loads at the feed), not as
+    :math:`q(\psi + \pi) - q(\psi)`; the plain chip law of the module docstring is the
+    limit of no edge force and no breakout (``S_1^T = -d\,\pi/2`` for the leading
+    drum). On the tuning seeds' logs the plain law put the imbalance of the trailing
+    drum at 0.85 of its lost picks' share, 0.12 rad off their angle, and of the leading
+    drum at 0.96.
+
+    ``share``: the lost pick's line share :math:`s_j/w` (default: a vane pick's); the
+    edge force makes the template depend on it a little. ``feed_ratio``: the feed over
+    the nominal one (haulage over cutting speed at the nominal drum speed); the edge
+    force weighs more at the sump-in's half speed.
     """
     R = params.drum.radius
     sigma = 1.0 if drum == "left" else -1.0
     r_n = params.cutting.r_n_coal
     psi = (np.arange(_N_GRID) + 0.5) * (2.0 * math.pi / _N_GRID)
-    g, _ = _lobe(params, direction, leading, psi)
-    G0 = float(g.mean())
-    profiles = {
-        "T_c": sigma * R * g,
-        "F_x": (-sigma * np.sin(psi) + r_n * np.cos(psi)) * g,
-        "F_y": (-sigma * np.cos(psi) - r_n * np.sin(psi)) * g,
+    lac = lacing_picks(params)
+    if share is None:
+        share = float(np.max(lac.share))
+    feed = feed_ratio * params.haulage.cut_speed * math.pi / params.drum.speed
+    width = share * params.drum.web
+    # mean torque: every pick of the lacing at the nominal feed
+    widths, count = np.unique(lac.share * params.drum.web, return_counts=True)
+    T_mean = sigma * R * sum(n * float(np.mean(_pick_force(params, direction, leading, psi,
+                                                           feed, float(s))))
+                             for s, n in zip(widths, count, strict=True))
+    F1 = _pick_force(params, direction, leading, psi, feed, width)
+    F2 = _pick_force(params, direction, leading, psi, feed * 2.0, width)
+    half = _N_GRID // 2
+    # lost pick at psi: its own load goes, its partner (at psi + pi) cuts twice the feed
+    partner_change = np.roll(F2 - F1, -half)
+    geo = {
+        "T_c": (sigma * R * np.ones_like(psi), sigma * R * np.ones_like(psi)),
+        "F_x": (-sigma * np.sin(psi) + r_n * np.cos(psi),
+                sigma * np.sin(psi) - r_n * np.cos(psi)),
+        "F_y": (-sigma * np.cos(psi) - r_n * np.sin(psi),
+                sigma * np.cos(psi) + r_n * np.sin(psi)),
     }
     k = np.arange(n_orders + 1)
     basis = np.exp(-1j * np.outer(k, psi))
+    # the mean torque the report divides by is the drum's with the pick lost (its
+    # partner's chip does not make up for the edge force and the breakout exactly)
+    T_lost = T_mean + float(np.mean(geo["T_c"][1] * partner_change - geo["T_c"][0] * F1))
     out = {}
-    for name, q in profiles.items():
-        Q = 2.0 * (basis @ q) / _N_GRID
-        Q[0] = q.mean()
-        out[name] = -Q / (sigma * R * G0)
+    for name, (g_own, g_partner) in geo.items():
+        dq = g_partner * partner_change - g_own * F1
+        Q = 2.0 * (basis @ dq) / _N_GRID
+        Q[0] = dq.mean()
+        out[name] = Q / (T_lost * share)
     return Templates(out["T_c"], out["F_x"], out["F_y"])
+
+
+@functools.cache
+def _bench_chip() -> np.ufunc:
+    """The simulator's bench chip (a scalar kernel) over arrays."""
+    from sim._kernels import bench_chip
+
+    return np.frompyfunc(bench_chip, 5, 1)
+
+
+def _pick_force(params: ShearerParams, direction: float, leading: bool,
+                psi: NDArray[np.floating[Any]], feed: float,
+                width: float) -> NDArray[np.float64]:
+    r"""Tangential force of one pick at global angle ``psi`` on a line ``width`` wide [N].
+
+    The milling model of ``sim/_kernels.py`` :func:`cut_drum` in coal of unit hardness
+    and mean chip breakage: chip :math:`h = f\max(d\cos\psi, 0)`, for the trailing
+    drum faded to the bench by :func:`sim._kernels.bench_chip`;
+    :math:`F_c = K_c\,s\,h + F_{edge}\min(h/h_e, 1)`.
+    """
+    from sim.machine import BREAKOUT_CHIPS, EDGE_FULL_CHIP_M
+
+    c = direction * np.cos(psi)
+    h = feed * np.maximum(c, 0.0)
+    if not leading:
+        R = params.drum.radius
+        s_b = (params.seam.height - params.drum.diameter - R) / R
+        gap = R * (s_b - np.sin(psi))
+        h = np.asarray(_bench_chip()(gap, h, np.sin(psi), c, BREAKOUT_CHIPS), dtype=np.float64)
+        h = np.where(c > 0.0, h, 0.0)
+    cut = params.cutting
+    return np.asarray(cut.K_c_coal * width * h
+                      + cut.F_edge * np.minimum(h / EDGE_FULL_CHIP_M, 1.0), dtype=np.float64)
 
 
 def _lobe(params: ShearerParams, direction: float, leading: bool,
@@ -157,10 +227,16 @@ def feed_coupling(params: ShearerParams, *, drum: str, direction: float,
 
 @dataclass(frozen=True, slots=True)
 class LacingPicks:
-    """The drum's picks: angle from the reference angle [rad] and line share ``s_j / w``."""
+    """The drum's picks: angle from the reference angle [rad], line share ``s_j / w``
+    and where the pick's line starts from the face side, as a share of the web."""
 
     angle_rad: NDArray[np.float64]
     share: NDArray[np.float64]
+    start: NDArray[np.float64]
+
+    @property
+    def width(self) -> NDArray[np.float64]:
+        return self.share
 
     @property
     def n(self) -> int:
@@ -173,4 +249,6 @@ def lacing_picks(params: ShearerParams) -> LacingPicks:
 
     lac = build_lacing(params.drum)
     share = lac.line_width_m[lac.line_of_pick] / params.drum.web
-    return LacingPicks(np.asarray(lac.phase_rad, dtype=float), np.asarray(share, dtype=float))
+    start = lac.line_start_m[lac.line_of_pick] / params.drum.web
+    return LacingPicks(np.asarray(lac.phase_rad, dtype=float), np.asarray(share, dtype=float),
+                       np.asarray(start, dtype=float))

@@ -13,8 +13,16 @@ import numpy as np
 import pytest
 
 from model.params import ShearerParams
-from report.picks import PickSettings, detect_pick_failures
+from report.picks import (
+    PickFailure,
+    PickSettings,
+    _Kappa,
+    _sump_in,
+    detect_pick_failures,
+    unengaged,
+)
 from report.signature import LacingPicks, lacing_picks
+from tests.conftest import assert_close
 from tests.report.helpers import complex_noise
 
 SD = 0.025
@@ -131,6 +139,93 @@ def test_loss_during_a_turnaround_is_found_at_the_next_pass(picks: LacingPicks) 
     events, _ = _run(z, picks, seg)
     assert len(events) == 1
     assert events[0].onset_rev == 400
+
+
+def _face_end(picks: LacingPicks, first: int, stop: int, sump: int,
+              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                 np.ndarray, np.ndarray, dict[int, int]]:
+    """A pass with pick ``first`` lost, then pick ``stop`` lost in the stop at the face
+    end and pick ``sump`` in the late sump-in of the next pass (the shift logs' case).
+
+    Returns ``z, usable, sump_mask, segment, engagement, t_loss``: 500 full-web
+    revolutions, 100 of the sump-in (engagement 0.8 to 1, the picks of lines not yet
+    engaged missing from the imbalance) and 500 full-web ones; noise of the estimate's
+    size (0.006 of the web per revolution).
+    """
+    n_full, n_sump = 500, 100
+    n = 2 * n_full + n_sump
+    e = np.ones(n)
+    e[n_full:n_full + n_sump] = np.linspace(0.8, 1.0, n_sump, endpoint=False)
+    lost_at = {first: 200, stop: n_full, sump: n_full + 50}
+    z = complex_noise(rng, n, 0.006)
+    seen = 1.0 - unengaged(picks, e)
+    for j, k in lost_at.items():
+        z[k:] += _lost(picks, j) * seen[k:, j]
+    seg = np.zeros(n, dtype=np.int64)
+    seg[n_full:] = 1
+    sump_mask = np.zeros(n, dtype=bool)
+    sump_mask[n_full:n_full + n_sump] = True
+    return z, ~sump_mask, sump_mask, seg, e, lost_at
+
+
+def test_picks_lost_at_a_face_end_told_apart_in_the_sump_in(picks: LacingPicks) -> None:
+    # Picks 13 and 6 nearly cancel at order 1 (their sum is half a pick): across the
+    # change of pass they are one small step; in the sump-in, one is lost before it
+    # (seen at its head) and one during it.
+    z, usable, sump, seg, e, lost_at = _face_end(picks, 12, 13, 6,
+                                                 np.random.default_rng(52))
+    events, _ = detect_pick_failures(z, usable, seg, "right", picks, sump=sump,
+                                     engagement=e)
+    assert [ev.pick_index for ev in events] == [12, 13, 6]
+    assert abs(events[1].onset_rev - lost_at[13]) <= 2
+    assert abs(events[2].onset_rev - lost_at[6]) <= 3
+    # the full web alone sees one step of half a pick's share between the passes
+    events, _ = detect_pick_failures(z, usable, seg, "right", picks)
+    assert [ev.pick_index for ev in events][:1] == [12]
+    assert not {13, 6} <= {ev.pick_index for ev in events}
+
+
+def test_sump_in_adds_back_the_found_picks_of_lines_not_yet_engaged(
+        picks: LacingPicks) -> None:
+    # Pick 26 (the deepest vane line, engaged from 0.94 of the web) found lost before:
+    # the raw sump-in imbalance lacks it until its line engages, a ramp of a pick's
+    # share; with it added back only pick 6's step remains.
+    rng = np.random.default_rng(53)
+    n = 100
+    e = np.linspace(0.8, 1.0, n, endpoint=False)
+    seen = 1.0 - unengaged(picks, e)
+    z = complex_noise(rng, n, 0.006) + _lost(picks, 26) * seen[:, 26]
+    z[50:] += _lost(picks, 6)
+    known = [PickFailure("right", 0, 0, _lost(picks, 26), 100.0, 0.01, 1.0, 26, 1.0,
+                         [(26, 1.0)])]
+    st = PickSettings()
+    kappa = _Kappa(np.concatenate(([0j], np.cumsum(z))), 0.006 ** 2, st)
+    found = _sump_in(z, None, e, picks, known, 0.006 ** 2, kappa, st)
+    assert found is not None
+    use, xs, _, _, steps = found
+    assert use.size == n
+    assert len(steps) == 1 and abs(steps[0].onset - 50) <= 2
+    assert_close(steps[0].step, _lost(picks, 6), rtol=0, atol=0.01)
+    assert_close(xs[:40].mean(), _lost(picks, 26), rtol=0, atol=0.005)
+    # a found pick whose candidates sit on two lines: only the revolutions after both
+    # engage are used (there are 31 of them here, after pick 6's loss: no step)
+    known[0].candidates = [(26, 0.6), (24, 0.4)]
+    assert _sump_in(z, None, e, picks, known, 0.006 ** 2, kappa, st) is None
+
+
+def test_sump_in_adds_no_event_on_a_drum_with_a_deep_line_lost(picks: LacingPicks) -> None:
+    # Pick 26 lost long before: its line engages at 0.94-1.0 of the web, a ramp of a
+    # pick's share in the raw sump-in imbalance, which is no new loss (whether the
+    # found pick's line is certain enough to add it back, or the sump-in is not used).
+    for seed in range(6):
+        z, usable, sump, seg, e, _ = _face_end(picks, 26, 13, 6,
+                                               np.random.default_rng(60 + seed))
+        lost = 1.0 - unengaged(picks, e)
+        z -= _lost(picks, 13) * lost[:, 13] * (np.arange(z.shape[0]) >= 500)
+        z -= _lost(picks, 6) * lost[:, 6] * (np.arange(z.shape[0]) >= 550)
+        events, _ = detect_pick_failures(z, usable, seg, "right", picks, sump=sump,
+                                         engagement=e)
+        assert [ev.pick_index for ev in events] == [26], f"seed {seed}"
 
 
 def test_two_picks_lost_together_are_two_events(picks: LacingPicks) -> None:

@@ -29,7 +29,8 @@ def _drum(drum: str, n: int, leading: bool) -> tuple[Revolutions, RevolutionRole
                     {q: np.zeros((n, 2), complex) for q in ("F_x", "F_y", "T_c")})
     ones = np.ones(n, dtype=bool)
     roles = RevolutionRoles(np.zeros(n, dtype=np.int64), np.ones(n, dtype=np.int64),
-                            ones if leading else ~ones, ones, ones, ones, ones, ~ones)
+                            ones if leading else ~ones, ones, ones, ones, ones, ~ones,
+                            np.ones(n))
     return r, roles
 
 

@@ -1,13 +1,16 @@
 """Lost-pick templates and feed coupling against a brute-force sum over the picks.
 
-The oracle sums every pick's chip at each drum angle (the chip law of
-``sim/_kernels.py`` :func:`cut_drum`: feed times the cosine from the travel direction, in
-the uncut front half, below the bench for the trailing drum), independently of the
-Fourier algebra of :mod:`report.signature`.
+The oracle sums every pick's force at each drum angle, independently of the Fourier
+algebra of :mod:`report.signature`: the chip law of ``sim/_kernels.py`` :func:`cut_drum`
+(feed times the cosine from the travel direction in the uncut front half; for the
+trailing drum faded to the bench by the simulator's own :func:`bench_chip`) plus the
+edge force, or the plain law (the chip alone, cut off at the bench) the feed coupling is
+derived from.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,20 +18,26 @@ import pytest
 
 from model.params import ShearerParams
 from report.signature import feed_coupling, lacing_picks, templates
+from sim._kernels import bench_chip
 from sim.lacing import build_lacing
+from sim.machine import BREAKOUT_CHIPS, EDGE_FULL_CHIP_M
 from tests.conftest import assert_close
 
 N = 7200
+_BENCH = np.frompyfunc(bench_chip, 5, 1)
 
 
 def _drum_torque(params: ShearerParams, *, drum: str, direction: float, leading: bool,
-                 lost: tuple[int, ...] = (),
-                 wobble: complex = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                 lost: tuple[int, ...] = (), wobble: complex = 0.0, plain: bool = False,
+                 feed_ratio: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Torque of a drum over one turn (``theta``, ``T``), picks summed one by one.
 
     ``wobble``: the drum axis speed is ``1 + Re(wobble e^{i chi})`` (``chi`` the angle
     turned); each pick's feed is its advance over the half turn before it enters.
+    ``plain``: the chip alone, cut off at the bench (no breakout, no edge force).
     """
+    cut = params.cutting
+    metres_per_rad = feed_ratio * params.haulage.cut_speed / params.drum.speed
     lac = build_lacing(params.drum)
     sigma = 1.0 if drum == "left" else -1.0
     R = params.drum.radius
@@ -43,9 +52,6 @@ def _drum_torque(params: ShearerParams, *, drum: str, direction: float, leading:
         partner_lost = any(lac.line_of_pick[q] == j for q in lost if q != i)
         psi = theta + lac.phase_rad[i]
         c = direction * np.cos(psi)
-        chip = np.maximum(c, 0.0)
-        if not leading:
-            chip = chip * (np.sin(psi) < s_b)
         # the pick entered the front half where c last turned positive: the turned angle
         # of that entry, chi_e, for each sample
         cross = np.flatnonzero((c > 0) & (np.roll(c, 1) <= 0))
@@ -58,7 +64,18 @@ def _drum_torque(params: ShearerParams, *, drum: str, direction: float, leading:
         # feed = integral of the speed over the turned angle before entry
         feed = half + np.real(
             wobble * (np.exp(1j * entry_chi) - np.exp(1j * (entry_chi - half))) / 1j)
-        T += sigma * R * lac.line_width_m[j] * feed * chip
+        h = metres_per_rad * feed * np.maximum(c, 0.0)
+        if plain:
+            if not leading:
+                h = h * (np.sin(psi) < s_b)
+            T += sigma * R * lac.line_width_m[j] * h
+            continue
+        if not leading:
+            h = np.where(h > 0, _BENCH(R * (s_b - np.sin(psi)), h, np.sin(psi), c,
+                                       BREAKOUT_CHIPS).astype(float), 0.0)
+        F_c = cut.K_c_coal * lac.line_width_m[j] * h + cut.F_edge * np.minimum(
+            h / EDGE_FULL_CHIP_M, 1.0)
+        T += sigma * R * F_c
     return theta, T
 
 
@@ -71,29 +88,64 @@ def _c(theta: np.ndarray, y: np.ndarray, k: int) -> complex:
 def test_lost_pick_imbalance_is_its_share_at_its_angle(params: ShearerParams, drum: str,
                                                        direction: float, leading: bool) -> None:
     picks = lacing_picks(params)
-    S1 = templates(params, drum=drum, direction=direction, leading=leading).T_c[1]
-    for lost in (12, 23, 37):  # two vane picks and an end-ring pick
+    # two vane picks and an end-ring pick cutting, a vane pick at the sump-in's half speed
+    for feed_ratio, lost in ((1.0, 12), (1.0, 23), (1.0, 37), (0.5, 12)):
+        S1 = templates(params, drum=drum, direction=direction, leading=leading,
+                       share=float(picks.share[lost]), feed_ratio=feed_ratio).T_c[1]
         theta, T = _drum_torque(params, drum=drum, direction=direction, leading=leading,
-                                lost=(lost,))
+                                lost=(lost,), feed_ratio=feed_ratio)
         z = _c(theta, T, 1) / float(np.mean(T)) / S1
         expected = picks.share[lost] * np.exp(1j * picks.angle_rad[lost])
         # exact but for the discretisation and the mean torque (which the lost pick's
-        # partner keeps: the same volume is cut)
+        # partner keeps but for the edge force: the same volume is cut)
         assert_close(z, expected, rtol=0, atol=2e-3 * abs(expected) + 2e-4,
-                     err_msg=f"pick {lost}")
+                     err_msg=f"pick {lost} at {feed_ratio} of the feed")
+
+
+@pytest.mark.parametrize(("drum", "direction", "leading"), [
+    ("right", 1.0, True), ("left", 1.0, False)])
+def test_edge_force_and_breakout_move_the_template(params: ShearerParams, drum: str,
+                                                   direction: float, leading: bool) -> None:
+    # The plain chip law (no edge force, a sharp bench) misreads a lost vane pick: the
+    # simulator's drum shows 0.95 (leading) and 0.86 at 0.14 rad (trailing) of the
+    # plain template's imbalance, as the tuning seeds' logs did (docs/report.md).
+    plain = dataclasses.replace(params, cutting=dataclasses.replace(params.cutting,
+                                                                    F_edge=0.0))
+    theta, T = _drum_torque(params, drum=drum, direction=direction, leading=leading,
+                            lost=(12,))
+    z_sim = _c(theta, T, 1) / float(np.mean(T))
+    theta, T = _drum_torque(params, drum=drum, direction=direction, leading=leading,
+                            lost=(12,), plain=True)
+    z_plain = _c(theta, T, 1) / float(np.mean(T))
+    ratio = z_sim / z_plain
+    if leading:
+        assert_close(abs(ratio), 0.95, rtol=0.02)
+        assert abs(np.angle(ratio)) < 0.01
+        # without the edge force the leading template is the plain one
+        S = templates(plain, drum=drum, direction=direction, leading=leading).T_c[1]
+        assert_close(S, -direction * math.pi / 2, rtol=1e-6)
+    else:
+        assert_close(abs(ratio), 0.86, rtol=0.03)
+        assert 0.10 < abs(np.angle(ratio)) < 0.18
 
 
 def test_healthy_drum_has_no_odd_orders(params: ShearerParams) -> None:
     theta, T = _drum_torque(params, drum="right", direction=1.0, leading=True)
     for k in (1, 3, 5):
         assert abs(_c(theta, T, k)) < 1e-9 * abs(np.mean(T))
+    theta, T = _drum_torque(params, drum="left", direction=1.0, leading=False)
+    for k in (1, 3, 5):
+        assert abs(_c(theta, T, k)) < 1e-9 * abs(np.mean(T))
     assert abs(_c(theta, T, 2)) > 1e-3 * abs(np.mean(T))
 
 
 def test_leading_template_is_the_closed_form(params: ShearerParams) -> None:
-    # leading drum, chip law max(d cos psi, 0): S_1 = -d pi / 2 (domain-facts 4.1)
+    # leading drum, chip law max(d cos psi, 0) and no edge force: S_1 = -d pi / 2
+    # (domain-facts 4.1)
+    plain = dataclasses.replace(params, cutting=dataclasses.replace(params.cutting,
+                                                                    F_edge=0.0))
     for d in (1.0, -1.0):
-        S = templates(params, drum="right", direction=d, leading=True).T_c[1]
+        S = templates(plain, drum="right", direction=d, leading=True).T_c[1]
         assert_close(S, -d * math.pi / 2, rtol=1e-6)
     assert_close(feed_coupling(params, drum="left", direction=1.0, leading=True)[0], -0.5,
                  rtol=1e-6)
@@ -105,7 +157,7 @@ def test_feed_wobble_coupling(params: ShearerParams, drum: str, direction: float
                               leading: bool) -> None:
     eps = 0.02 * np.exp(0.8j)
     theta, T = _drum_torque(params, drum=drum, direction=direction, leading=leading,
-                            wobble=eps)
+                            wobble=eps, plain=True)
     sigma = 1.0 if drum == "left" else -1.0
     # the wobble in the drum's own angle frame (conjugate for the clockwise drum)
     eps_theta = eps if sigma > 0 else np.conj(eps)
