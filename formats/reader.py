@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import heapq
 import os
+import threading
 from collections.abc import Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -55,6 +56,34 @@ DEFAULT_BATCH_NS = 60_000_000_000
 #: Chunks decompressed ahead of the one being decoded (on worker threads).
 _PREFETCH = 3
 _unpack_head = MESSAGE_HEAD.unpack_from
+
+
+class _SharedPool:
+    """The decompression workers, shared by every read of the process.
+
+    Started on first use and kept: a pool per read cost thread starts and, per thread, a
+    new zstd context (:mod:`formats.chunks`) -- several per cent of reading a minute of
+    log. ``concurrent.futures`` joins the idle workers at exit.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._pool: ThreadPoolExecutor | None = None
+        # a forked child has the pool object but not its threads
+        os.register_at_fork(after_in_child=self._forget)
+
+    def get(self) -> ThreadPoolExecutor:
+        with self._lock:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mcap-reader")
+            return self._pool
+
+    def _forget(self) -> None:
+        self._lock = threading.Lock()
+        self._pool = None
+
+
+_prefetch = _SharedPool()
 
 
 class ChannelInfo(NamedTuple):
@@ -335,14 +364,14 @@ class LogReader:
             if len(chunks) == 1:
                 yield chunks[0], self._load_one(f, chunks[0])
                 return
-            pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mcap-reader")
+            pool = _prefetch.get()
+            pending: list[Future[bytes]] = []
             try:
                 # Each worker reads with its own file handle: seek + read are not atomic.
                 def job(chunk: ChunkRef) -> bytes:
                     with self._path.open("rb") as g:
                         return load_chunk(g, chunk, index)
 
-                pending: list[Future[bytes]] = []
                 nxt = 0
                 for chunk in chunks:
                     while nxt < len(chunks) and len(pending) < _PREFETCH:
@@ -357,8 +386,12 @@ class LogReader:
                         self._lost(chunk, err)
                         data = None
                     yield chunk, data
-            finally:
-                pool.shutdown(wait=True, cancel_futures=True)
+            finally:  # a read left early: its prefetches are not wanted
+                for future in pending:
+                    future.cancel()
+                for future in pending:
+                    if not future.cancelled():
+                        future.exception()  # wait: no worker reads after we return
 
     def _load_one(self, f: BinaryIO, chunk: ChunkRef) -> bytes | None:
         try:

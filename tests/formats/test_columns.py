@@ -199,3 +199,22 @@ def test_interleaved_writes_of_many_channels(tmp_path: Path) -> None:
     r = LogReader(path)
     assert [m["pitch_rad"] for _, _, m in r.messages()] == [float(k) for k in range(200)]
     assert r.read_columns("/s1")["pitch_rad"].tolist() == [float(k) for k in range(1, 200, 3)]
+
+
+def test_reads_share_the_decompression_workers(make_log: Any) -> None:
+    """Every read of the process prefetches on the same two workers (no pool per read),
+    and a read abandoned midway leaves no prefetch running."""
+    import threading
+
+    path = make_log(chunk_size=512)
+    reader = LogReader(path)
+    first = reader.read_columns("/imu")
+    for _ in range(5):
+        again = reader.read_columns("/imu")
+        np.testing.assert_array_equal(again.log_time_ns, first.log_time_ns)
+        LogReader(path).read_columns("/cutter")
+    batches = reader.iter_columns("/imu", batch_ns=50_000_000)
+    next(batches)
+    batches.close()
+    workers = [t for t in threading.enumerate() if t.name.startswith("mcap-reader")]
+    assert 1 <= len(workers) <= 2
