@@ -45,7 +45,7 @@ from .errors import (
 )
 from .noise import EkfNoise, tuning_for
 from .problem import GROUPS, INPUT_FIELDS, Grid, build_problem
-from .timebase import TimeAudit, TimeSpan, audit_log, mask_steps
+from .timebase import ChannelData, TimeAudit, TimeSpan, audit_log, mask_steps, read_and_audit
 
 __all__ = ["EngineRun", "EstimateOptions", "EstimateResult", "estimate_log", "read_span",
            "required_topics", "run_engine"]
@@ -56,6 +56,10 @@ MARGIN_NS = 200_000_000
 #: friction regularised: at rest the static friction is unknown, in motion it is mu F_n).
 FRICTION_SPEED = 0.01
 SCHEMA_VERSION = 1
+#: Sensor data of a log [bytes] up to which the estimator reads each channel once, whole,
+#: and keeps it (about an hour of a shearer log); a longer log's channels are read once
+#: for the time audit and then span by span.
+READ_BUDGET = 128 * 2**20
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,21 +143,62 @@ def read_span(reader: LogReader, start_ns: int | None, end_ns: int | None,
             cols = reader.read_columns(topic, fields, start_ns, end_ns)
         except FieldMissingError as err:
             raise InputDataError(f"{err}") from err
-        t = np.asarray(cols.log_time_ns)
-        keep = None
-        for a, b in times.excluded(topic) if times is not None else ():
-            out = (t < a) | (t >= b)
-            keep = out if keep is None else keep & out
-        d = {"log_time_ns": t if keep is None else t[keep]}
-        for f in fields:
-            v = np.asarray(cols[f])
-            if v.dtype.kind not in "fiub" or v.ndim != 1:
-                raise InputDataError(
-                    f"{reader.path}: channel {topic} ({cols.msgtype}): field {f!r} holds "
-                    f"{v.dtype} values of shape {v.shape[1:]}, expected one number a message")
-            d[f] = v if keep is None else v[keep]
-        span[topic] = d
+        span[topic] = _channel_span(reader.path, topic, cols.msgtype,
+                                    np.asarray(cols.log_time_ns),
+                                    {f: cols[f] for f in fields}, times)
     return span
+
+
+def _slice_span(path: Path, data: dict[str, ChannelData], start_ns: int | None,
+                end_ns: int | None, times: TimeAudit | None
+                ) -> dict[str, dict[str, np.ndarray]]:
+    """:func:`read_span` from channels read whole (:func:`read_and_audit`): the same rows.
+
+    A channel's rows are sorted by log time, so ``start_ns <= t < end_ns`` is one slice.
+    """
+    span: dict[str, dict[str, np.ndarray]] = {}
+    for topic, fields in _fields_by_topic().items():
+        d = data[topic]
+        t = d["log_time_ns"]
+        i0 = 0 if start_ns is None else int(np.searchsorted(t, start_ns, side="left"))
+        i1 = t.size if end_ns is None else int(np.searchsorted(t, end_ns, side="left"))
+        i1 = max(i0, i1)
+        span[topic] = _channel_span(path, topic, d["msgtype"], t[i0:i1],
+                                    {f: d[f][i0:i1] for f in fields}, times)
+    return span
+
+
+def _channel_span(path: Path, topic: str, msgtype: str, t: np.ndarray,
+                  values: dict[str, Any], times: TimeAudit | None) -> dict[str, np.ndarray]:
+    """One channel of a span: the excluded intervals left out, every field checked to
+    hold one number a message."""
+    keep = None
+    for a, b in times.excluded(topic) if times is not None else ():
+        out = (t < a) | (t >= b)
+        keep = out if keep is None else keep & out
+    d = {"log_time_ns": t if keep is None else t[keep]}
+    for f, raw in values.items():
+        v = np.asarray(raw)
+        if v.dtype.kind not in "fiub" or v.ndim != 1:
+            raise InputDataError(
+                f"{path}: channel {topic} ({msgtype}): field {f!r} holds "
+                f"{v.dtype} values of shape {v.shape[1:]}, expected one number a message")
+        d[f] = v if keep is None else v[keep]
+    return d
+
+
+def _read_log(reader: LogReader) -> tuple[TimeAudit, dict[str, ChannelData] | None]:
+    """The time audit of the channels the estimator needs, and, for a log whose data
+    fits :data:`READ_BUDGET`, that data: one read of each channel for both (each chunk
+    decompressed once). For a longer log only the times and stamps (``None``): its
+    spans are read as they are estimated."""
+    by_topic = _fields_by_topic()
+    fields = {t: by_topic[t] for t in required_topics()}   # the audit's channel order
+    channels = reader.channels
+    size = sum(channels[t].message_count * (len(f) + 1) * 8 for t, f in fields.items())
+    if size > READ_BUDGET:
+        return audit_log(reader, fields), None
+    return read_and_audit(reader, fields)
 
 
 def _check_channels(reader: LogReader) -> None:
@@ -293,12 +338,13 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
     """Run the filter (and the smoother, if asked) over every chunk of a log.
 
     Checks the channels first (:func:`_check_channels`) and their time bases
-    (:func:`estimator.timebase.audit_log`); afterwards the consistency of the filter
+    (:func:`estimator.timebase.read_and_audit`, which also reads the data of a log up to
+    :data:`READ_BUDGET`); afterwards the consistency of the filter
     (:func:`estimator.consistency.nis_divergence`, reported, not raised).
     """
     _check_channels(reader)
     gains = tuple(options.strain_gains or params.strain.as_array())
-    times = audit_log(reader, required_topics())
+    times, data = _read_log(reader)
     grid = _grid(reader, times, options.dt)
     steps_per_chunk = max(1, round(options.chunk_s / options.dt))
     n_chunks = math.ceil(grid.n_steps / steps_per_chunk)
@@ -310,7 +356,8 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
         k1 = min(grid.n_steps, k0 + steps_per_chunk)
         t_a = int(grid.time_ns(k0)) - MARGIN_NS
         t_b = int(grid.time_ns(k1)) + MARGIN_NS
-        span = read_span(reader, t_a, t_b, times)
+        span = (read_span(reader, t_a, t_b, times) if data is None
+                else _slice_span(reader.path, data, t_a, t_b, times))
         prob = build_problem(span, grid, k0, k1, stiction_speed=FRICTION_SPEED)
         if i not in counted:
             counted.add(i)

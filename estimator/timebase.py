@@ -52,6 +52,7 @@ __all__ = [
     "TimeSpan",
     "audit_channel",
     "audit_log",
+    "read_and_audit",
 ]
 
 #: A channel silent for longer than this is a dropout [s].
@@ -200,18 +201,37 @@ def _stamp_fields(reader: _Reader, topic: str) -> list[str]:
 
 def audit_log(reader: _Reader, topics: Iterable[str]) -> TimeAudit:
     """Audit every channel in ``topics`` (one read of its times and stamps each)."""
+    return read_and_audit(reader, dict.fromkeys(topics, ()))[0]
+
+
+#: What :func:`read_and_audit` read of each channel: field -> values, with
+#: "log_time_ns", and the channel's message type under "msgtype".
+ChannelData = dict[str, Any]
+
+
+def read_and_audit(reader: _Reader, fields: Mapping[str, Sequence[str]]
+                   ) -> tuple[TimeAudit, dict[str, ChannelData]]:
+    """Audit every channel of ``fields`` and keep those of its fields, in one read each.
+
+    Returns the audit and, per channel, ``{"log_time_ns": ..., field: ..., "msgtype":
+    ...}`` holding every readable sample (the stamps are not kept).
+    """
     channels: dict[str, ChannelTimes] = {}
-    for topic in topics:
-        fields = _stamp_fields(reader, topic)
-        cols = reader.read_columns(topic, fields)
+    data: dict[str, ChannelData] = {}
+    for topic, wanted in fields.items():
+        stamps = _stamp_fields(reader, topic)
+        cols = reader.read_columns(topic, [*wanted, *stamps])
         t = np.asarray(cols["log_time_ns"], dtype=np.int64)
         stamp = None
-        if fields:
+        if stamps:
             stamp = (np.asarray(cols["header.stamp.sec"], dtype=np.int64) * _NS
                      + np.asarray(cols["header.stamp.nanosec"], dtype=np.int64))
         channels[topic] = audit_channel(topic, t, stamp)
+        if wanted:
+            data[topic] = {"log_time_ns": t, "msgtype": cols.msgtype,
+                           **{f: cols[f] for f in wanted}}
         del cols, t, stamp
-    return TimeAudit(channels)
+    return TimeAudit(channels), data
 
 
 @dataclass(slots=True)
