@@ -192,3 +192,16 @@ def test_averaged_rows_are_the_mean_of_the_samples_rows() -> None:
                  for t in taus]
             assert hbar[s] == pytest.approx(np.mean(h), rel=1e-12, abs=1e-14)
             assert jbar[s] == pytest.approx(np.mean(j), rel=1e-9, abs=1e-14)
+
+
+@pytest.mark.parametrize("gating", [True, False])
+def test_gates_are_the_chi2_quantiles_of_each_row_count(params: ShearerParams,
+                                                        gating: bool) -> None:
+    from scipy.stats import chi2
+
+    grid = Grid(T0_NS, 0.02, 10)
+    eng = Engine(params, DESIGNS["harmonic7"], NOISE, grid, params.strain.as_array(),
+                 gating=gating)
+    p = NOISE.gate_probability
+    want = [np.inf] + [float(chi2.isf(p, m)) if gating else np.inf for m in range(1, 25)]
+    np.testing.assert_array_equal(eng.gate, want)
