@@ -128,6 +128,11 @@ class LogReader:
     allow_damaged : bool, default False
         Read what is intact of a damaged log (truncated, corrupt chunks or summary)
         instead of raising; :attr:`damage` then says what was lost.
+    prefetch : bool, default False
+        Decompress up to three chunks ahead on two worker threads (shared by every
+        reader of the process). Shortens a read in wall time when another core is idle;
+        costs more CPU in all (the hand-offs: about 6 % of estimating a 2-minute log),
+        so reading in the calling thread is the default.
 
     Raises
     ------
@@ -146,7 +151,8 @@ class LogReader:
     skipped and added to :attr:`damage`; :meth:`verify` reads every chunk up front.
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, allow_damaged: bool = False) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, allow_damaged: bool = False,
+                 prefetch: bool = False) -> None:
         p, f, size = open_log(path)
         try:
             self._index: LogIndex = build_index(p, f, size, allow_damaged)
@@ -154,6 +160,7 @@ class LogReader:
             f.close()
         self._path = p
         self._allow_damaged = allow_damaged
+        self._prefetch = prefetch
         tracker = self._index.damage
         self._damage: DamageTracker = (
             tracker if tracker is not None else DamageTracker(str(p), size)
@@ -356,13 +363,15 @@ class LogReader:
     def _loaded(
         self, chunks: Sequence[ChunkRef]
     ) -> Generator[tuple[ChunkRef, bytes | None], None, None]:
-        """Yield each chunk's records (None if damaged and skipped), decompressing ahead."""
+        """Yield each chunk's records (None if damaged and skipped), decompressing ahead
+        on the worker threads if the reader prefetches."""
         if not chunks:
             return
         index = self._index
         with self._path.open("rb") as f:
-            if len(chunks) == 1:
-                yield chunks[0], self._load_one(f, chunks[0])
+            if len(chunks) == 1 or not self._prefetch:
+                for chunk in chunks:
+                    yield chunk, self._load_one(f, chunk)
                 return
             pool = _prefetch.get()
             pending: list[Future[bytes]] = []

@@ -74,7 +74,7 @@ def recover(
     WriterUsageError
         If ``dst`` is ``src``.
     """
-    reader = LogReader(src, allow_damaged=True)
+    reader = LogReader(src, allow_damaged=True, prefetch=True)  # a copy: I/O bound
     if os.path.exists(dst) and os.path.samefile(src, dst):
         raise WriterUsageError(f"{dst}: recover() cannot write over its source")
     index = reader._index  # the package's own reader: internal access is intended

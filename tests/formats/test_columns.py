@@ -202,17 +202,20 @@ def test_interleaved_writes_of_many_channels(tmp_path: Path) -> None:
 
 
 def test_reads_share_the_decompression_workers(make_log: Any) -> None:
-    """Every read of the process prefetches on the same two workers (no pool per read),
-    and a read abandoned midway leaves no prefetch running."""
+    """Readers that prefetch share two workers (no pool per read) and read what the
+    default reader (no threads) reads; a read abandoned midway leaves no prefetch
+    running."""
     import threading
 
     path = make_log(chunk_size=512)
-    reader = LogReader(path)
-    first = reader.read_columns("/imu")
+    first = LogReader(path).read_columns("/imu")
+    reader = LogReader(path, prefetch=True)
     for _ in range(5):
         again = reader.read_columns("/imu")
-        np.testing.assert_array_equal(again.log_time_ns, first.log_time_ns)
-        LogReader(path).read_columns("/cutter")
+        assert list(again) == list(first)
+        for name in first:
+            np.testing.assert_array_equal(again[name], first[name])
+        LogReader(path, prefetch=True).read_columns("/cutter")
     batches = reader.iter_columns("/imu", batch_ns=50_000_000)
     next(batches)
     batches.close()

@@ -115,13 +115,14 @@ def _flip(path: Path, offset: int) -> None:
     path.write_bytes(bytes(data))
 
 
-def test_corrupt_chunk_crc(make_log: Any) -> None:
+@pytest.mark.parametrize("prefetch", [False, True])
+def test_corrupt_chunk_crc(make_log: Any, prefetch: bool) -> None:
     path = make_log()
     r = LogReader(path)
     chunk = next(c for c in r._index.chunks if 2 in c.message_index_offsets)  # a /cutter chunk
     _flip(path, chunk.offset + chunk.length - 10)  # inside the compressed records
 
-    strict = LogReader(path)  # the summary is intact: opening works
+    strict = LogReader(path, prefetch=prefetch)  # the summary is intact: opening works
     assert strict.read_columns("/imu").num_rows == 300  # other channels' chunks are fine
     with pytest.raises(
         CorruptChunkError, match=r"chunk at byte \d+: (CRC mismatch|zstd data does not decompress)"
@@ -130,7 +131,7 @@ def test_corrupt_chunk_crc(make_log: Any) -> None:
     with pytest.raises(CorruptChunkError):
         list(strict.messages())
 
-    lenient = LogReader(path, allow_damaged=True)
+    lenient = LogReader(path, allow_damaged=True, prefetch=prefetch)
     cols = lenient.read_columns("/cutter")
     report = lenient.damage
     assert report is not None and report.chunks_lost == 1 and not report.truncated
@@ -139,14 +140,15 @@ def test_corrupt_chunk_crc(make_log: Any) -> None:
     assert lenient.damage == report  # the same chunk is counted once
 
 
-def test_verify_reads_every_chunk(make_log: Any) -> None:
+@pytest.mark.parametrize("prefetch", [False, True])
+def test_verify_reads_every_chunk(make_log: Any, prefetch: bool) -> None:
     path = make_log()
-    assert LogReader(path).verify() is None
+    assert LogReader(path, prefetch=prefetch).verify() is None
     chunk = LogReader(path)._index.chunks[-1]
     _flip(path, chunk.offset + chunk.length - 3)
     with pytest.raises(CorruptChunkError):
-        LogReader(path).verify()
-    report = LogReader(path, allow_damaged=True).verify()
+        LogReader(path, prefetch=prefetch).verify()
+    report = LogReader(path, allow_damaged=True, prefetch=prefetch).verify()
     assert report is not None and report.chunks_lost == 1
 
 
