@@ -287,13 +287,18 @@ class Engine:
 
 
 def _empty_store(n: int, n_f: int, length: int = 1) -> dict[str, np.ndarray]:
-    """What :func:`estimator._kernels.run_backward` needs of each step of a segment."""
+    """What :func:`estimator._kernels.run_backward` needs of each step of a segment.
+
+    Not zeroed: :func:`estimator._kernels.run_filter` writes every entry the backward
+    pass reads (``W``, ``Hw`` and ``e`` up to the step's ``m`` rows), and a kept store
+    holds ~50 kB a step (zeroing it is work: memory the process reuses is not fresh).
+    """
     return {
-        "x": np.zeros((length, n)), "hP": np.zeros((length, 8, n)),
-        "top": np.zeros((length, N_STATE, n)), "W": np.zeros((length, MAX_ROWS, n)),
-        "Hw": np.zeros((length, MAX_ROWS, n)),
-        "e": np.zeros((length, MAX_ROWS)), "m": np.zeros(length, dtype=np.int64),
-        "hf": np.zeros((length, n_f)),
+        "x": np.empty((length, n)), "hP": np.empty((length, 8, n)),
+        "top": np.empty((length, N_STATE, n)), "W": np.empty((length, MAX_ROWS, n)),
+        "Hw": np.empty((length, MAX_ROWS, n)),
+        "e": np.empty((length, MAX_ROWS)), "m": np.empty(length, dtype=np.int64),
+        "hf": np.empty((length, n_f)),
     }
 
 

@@ -125,6 +125,37 @@ def test_smoother_filtering_again_from_checkpoints_equals_kept_stores(  # type: 
             np.testing.assert_array_equal(a, b)
 
 
+def test_smoother_reads_only_what_the_forward_pass_stored(  # type: ignore[no-untyped-def]
+        params: ShearerParams, synthetic, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The stores are not zeroed: filled with garbage (NaN, row counts past the rows
+    stored) before the forward pass, they give the same smoothed estimates."""
+    import estimator.engine
+
+    span, _, grid = synthetic
+    probs = chunks(span, grid, params)
+    design = DESIGNS["harmonic7-step-normal"]
+    empty = estimator.engine._empty_store
+
+    def smoothed() -> list[np.ndarray]:
+        eng = Engine(params, design, NOISE, grid, params.strain.as_array(), segment=64,
+                     store_budget=300 * _store_bytes(N_STATE + design.n_states,
+                                                     design.n_states))
+        res = list(eng.smooth(lambda i: probs[i], len(probs)))[::-1]
+        return [np.concatenate([getattr(r[1], f) for r in res]) for f in ("forces", "sigma")]
+
+    def garbage(n: int, n_f: int, length: int = 1) -> dict[str, np.ndarray]:
+        st = empty(n, n_f, length)
+        for k, v in st.items():
+            v.fill(24 if k == "m" else np.nan)
+        return st
+
+    clean = smoothed()
+    assert all(np.isfinite(a).all() for a in clean)
+    monkeypatch.setattr(estimator.engine, "_empty_store", garbage)
+    for a, b in zip(clean, smoothed(), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_internal_model_principle_orders_the_designs(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
     """Richer shaping filters (a replica of the forces' structure) track better."""
     span, truth, grid = synthetic
