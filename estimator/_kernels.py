@@ -486,16 +486,19 @@ def solve_lower_vec(L: np.ndarray, v: np.ndarray, a: int, b: int, out: np.ndarra
 def downdate(P: np.ndarray, WT: np.ndarray, m: int, G: np.ndarray) -> None:
     r""":math:`P \leftarrow P - W W^T` for ``WT`` :math:`= W^T` (m, n), in place.
 
-    :math:`W W^T` by one BLAS product into the scratch ``G`` (n, n), then subtracted as
-    its symmetric part, lower triangle mirrored: ``P`` stays exactly symmetric.
+    :math:`W W^T` by one BLAS product into the scratch ``G`` (n, n), its lower triangle
+    subtracted row by row and mirrored: ``P`` stays exactly symmetric. (OpenBLAS
+    returns :math:`W W^T` exactly symmetric; subtracting its symmetric part instead
+    would read it by columns too, which cost as much as the product.)
     """
     n = P.shape[0]
     np.dot(WT[:m].T, WT[:m], G)
     for r in range(n):
         for c in range(r + 1):
-            v = P[r, c] - 0.5 * (G[r, c] + G[c, r])
-            P[r, c] = v
-            P[c, r] = v
+            P[r, c] -= G[r, c]
+    for r in range(1, n):
+        for c in range(r):
+            P[c, r] = P[r, c]
 
 
 #: Planes of the products array of :func:`measurement_maps`.

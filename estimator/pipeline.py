@@ -57,8 +57,8 @@ MARGIN_NS = 200_000_000
 FRICTION_SPEED = 0.01
 SCHEMA_VERSION = 1
 #: Sensor data of a log [bytes] up to which the estimator reads each channel once, whole,
-#: and keeps it (about an hour of a shearer log); a longer log's channels are read once
-#: for the time audit and then span by span.
+#: and keeps it (a shearer log holds 2.9 MB a minute: some 45 minutes); a longer log's
+#: channels are read once for the time audit and then span by span.
 READ_BUDGET = 128 * 2**20
 
 
