@@ -8,8 +8,7 @@ Usage (from the repository root)::
 Without LOG it simulates plain-coal (seed 1, 120 s) into a temporary directory. Runs on
 one core: BLAS is limited to one thread, as the estimator's process does by default.
 Each figure is the best of ``--repeat`` runs, in process CPU time (what one core spends,
-the reader's decompression threads included; robust to other work on the machine) and
-in wall time.
+any threads included; robust to other work on the machine) and in wall time.
 """
 
 from __future__ import annotations
