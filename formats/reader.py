@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import heapq
 import os
+import threading
 from collections.abc import Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -55,6 +56,34 @@ DEFAULT_BATCH_NS = 60_000_000_000
 #: Chunks decompressed ahead of the one being decoded (on worker threads).
 _PREFETCH = 3
 _unpack_head = MESSAGE_HEAD.unpack_from
+
+
+class _SharedPool:
+    """The decompression workers, shared by every read of the process.
+
+    Started on first use and kept: a pool per read cost thread starts and, per thread, a
+    new zstd context (:mod:`formats.chunks`) -- several per cent of reading a minute of
+    log. ``concurrent.futures`` joins the idle workers at exit.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._pool: ThreadPoolExecutor | None = None
+        # a forked child has the pool object but not its threads
+        os.register_at_fork(after_in_child=self._forget)
+
+    def get(self) -> ThreadPoolExecutor:
+        with self._lock:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mcap-reader")
+            return self._pool
+
+    def _forget(self) -> None:
+        self._lock = threading.Lock()
+        self._pool = None
+
+
+_prefetch = _SharedPool()
 
 
 class ChannelInfo(NamedTuple):
@@ -99,6 +128,11 @@ class LogReader:
     allow_damaged : bool, default False
         Read what is intact of a damaged log (truncated, corrupt chunks or summary)
         instead of raising; :attr:`damage` then says what was lost.
+    prefetch : bool, default False
+        Decompress up to three chunks ahead on two worker threads (shared by every
+        reader of the process). Shortens a read in wall time when another core is idle;
+        costs more CPU in all (the hand-offs: about 6 % of estimating a 2-minute log),
+        so reading in the calling thread is the default.
 
     Raises
     ------
@@ -117,7 +151,8 @@ class LogReader:
     skipped and added to :attr:`damage`; :meth:`verify` reads every chunk up front.
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, allow_damaged: bool = False) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, allow_damaged: bool = False,
+                 prefetch: bool = False) -> None:
         p, f, size = open_log(path)
         try:
             self._index: LogIndex = build_index(p, f, size, allow_damaged)
@@ -125,6 +160,7 @@ class LogReader:
             f.close()
         self._path = p
         self._allow_damaged = allow_damaged
+        self._prefetch = prefetch
         tracker = self._index.damage
         self._damage: DamageTracker = (
             tracker if tracker is not None else DamageTracker(str(p), size)
@@ -327,22 +363,24 @@ class LogReader:
     def _loaded(
         self, chunks: Sequence[ChunkRef]
     ) -> Generator[tuple[ChunkRef, bytes | None], None, None]:
-        """Yield each chunk's records (None if damaged and skipped), decompressing ahead."""
+        """Yield each chunk's records (None if damaged and skipped), decompressing ahead
+        on the worker threads if the reader prefetches."""
         if not chunks:
             return
         index = self._index
         with self._path.open("rb") as f:
-            if len(chunks) == 1:
-                yield chunks[0], self._load_one(f, chunks[0])
+            if len(chunks) == 1 or not self._prefetch:
+                for chunk in chunks:
+                    yield chunk, self._load_one(f, chunk)
                 return
-            pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mcap-reader")
+            pool = _prefetch.get()
+            pending: list[Future[bytes]] = []
             try:
                 # Each worker reads with its own file handle: seek + read are not atomic.
                 def job(chunk: ChunkRef) -> bytes:
                     with self._path.open("rb") as g:
                         return load_chunk(g, chunk, index)
 
-                pending: list[Future[bytes]] = []
                 nxt = 0
                 for chunk in chunks:
                     while nxt < len(chunks) and len(pending) < _PREFETCH:
@@ -357,8 +395,12 @@ class LogReader:
                         self._lost(chunk, err)
                         data = None
                     yield chunk, data
-            finally:
-                pool.shutdown(wait=True, cancel_futures=True)
+            finally:  # a read left early: its prefetches are not wanted
+                for future in pending:
+                    future.cancel()
+                for future in pending:
+                    if not future.cancelled():
+                        future.exception()  # wait: no worker reads after we return
 
     def _load_one(self, f: BinaryIO, chunk: ChunkRef) -> bytes | None:
         try:

@@ -199,3 +199,25 @@ def test_interleaved_writes_of_many_channels(tmp_path: Path) -> None:
     r = LogReader(path)
     assert [m["pitch_rad"] for _, _, m in r.messages()] == [float(k) for k in range(200)]
     assert r.read_columns("/s1")["pitch_rad"].tolist() == [float(k) for k in range(1, 200, 3)]
+
+
+def test_reads_share_the_decompression_workers(make_log: Any) -> None:
+    """Readers that prefetch share two workers (no pool per read) and read what the
+    default reader (no threads) reads; a read abandoned midway leaves no prefetch
+    running."""
+    import threading
+
+    path = make_log(chunk_size=512)
+    first = LogReader(path).read_columns("/imu")
+    reader = LogReader(path, prefetch=True)
+    for _ in range(5):
+        again = reader.read_columns("/imu")
+        assert list(again) == list(first)
+        for name in first:
+            np.testing.assert_array_equal(again[name], first[name])
+        LogReader(path, prefetch=True).read_columns("/cutter")
+    batches = reader.iter_columns("/imu", batch_ns=50_000_000)
+    next(batches)
+    batches.close()
+    workers = [t for t in threading.enumerate() if t.name.startswith("mcap-reader")]
+    assert 1 <= len(workers) <= 2
