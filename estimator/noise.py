@@ -18,6 +18,15 @@ drum's F_yl (measured on seeds 1-6 and 11-13):
   (seed 5, a diagnostic simulation) F_yl falls from 1.46 % to 1.17 %, and with the
   drive torque's also lower to 1.09 %, the floor. F_yl's mean is small (21-29 kN
   against F_yr's 39-48 kN), which makes both large in percent.
+
+The arm angle sensor does not lower that transducer's share at its specified noise
+(1.745e-4 rad a sample): as a spring the cylinder's moment follows from the angle to
+:math:`K_h\sigma_\beta` = 4.1 kN m a sample (4.8 with the damper's rate term), worse
+than the transducer's 2 kN m. Fused with it (the ranging cylinder about a slowly
+walking lock angle, tried on branch acc2 and reverted) it made the tuning seeds' worst
+smoother RMSE 1.9-2.2 % instead of 0.95-1.41 %, and at best (any lock density) it equals
+the transducer alone. The best any fusion could give, inverse-variance weighting to
+1.85 kN m a sample, was simulated on seed 5: F_yl 1.40 -> 1.38 %.
 """
 
 from __future__ import annotations

@@ -9,15 +9,16 @@ only (estimator/noise.py); seed 2 runs by default, seeds 3, 11, 12 and 13 with
 What is asserted, with its tolerance:
 
 - unbiased: |mean error| <= 0.1 % of the fiducial mean, every design and force (seed 13
-  reaches 0.106 % on F_yl in every design alike, -22 N, in each quarter of the span:
-  2.5 times its block-bootstrap sd; its slow run allows 0.12 %);
+  reaches 0.097-0.103 % on F_yl in every design alike, about -22 N, in each quarter of
+  the span: 2.5 times its block-bootstrap sd; its slow run allows 0.12 %);
 - internal model principle: RMSE step >= offset-sine >= harmonic7 for the six cutting
   loads, filter and smoother;
 - the smoother below the filter for every force in every design that carries sinusoids
   (the step design's random walks follow the drum harmonics almost as fast as they are
   measured, so its smoother gains little: on seed 3 it loses 0.01-0.04 % on F_xr, F_yr);
 - the harmonic-7 designs' worst smoother RMSE within the issue's 1.25 % (measured 1.09,
-  1.20, 1.22, 1.19 % on seeds 2, 3, 11, 12), except on seed 13: 1.35 % there, on F_yl,
+  1.20, 1.22, 1.19 % on seeds 2, 3, 11, 12, with the arm angle sensor at its
+  specified noise), except on seed 13: 1.35 % there, on F_yl,
   the trailing drum's vertical force. 0.88 % of its mean lies beyond drum order 15
   (`benchmarks/order_floor.py`: the vane picks' passing orders 34 and 36), which no
   state of these designs holds, and its mean is the smallest of the seeds (21.5 kN).
