@@ -3,7 +3,7 @@ filterpy reference engine on the same log, plus peak memory.
 
 Usage (from the repository root)::
 
-    python benchmarks/bench_estimate.py [LOG] [--design NAME] [--reference-s 10]
+    python benchmarks/bench_estimate.py [LOG] [--design NAME] [--reference-s S]
 
 Without LOG it simulates plain-coal (seed 1, 120 s) into a temporary directory. Runs on
 one core: BLAS is limited to one thread, as the estimator's process does by default.
@@ -26,8 +26,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("log", nargs="?")
     ap.add_argument("--design", default="harmonic7-step-normal")
-    ap.add_argument("--reference-s", type=float, default=10.0,
-                    help="seconds of log for the (slow) filterpy engine")
+    ap.add_argument("--reference-s", type=float, default=0.0,
+                    help="seconds of log for the engine comparison (0: the whole log, "
+                         "the issue's 'same log'; a short slice weighs the fixed costs "
+                         "of reading and writing more)")
     ap.add_argument("--repeat", type=int, default=3, help="runs of each; the best counts")
     args = ap.parse_args()
     from estimator.pipeline import EstimateOptions, estimate_log
@@ -61,11 +63,12 @@ def main() -> None:
                 name = "smoother" if smoother else "filter  "
                 print(f"{name} {args.design}: {dur:.0f} s of log in {cpu:.2f} s CPU "
                       f"({wall:.2f} s wall) = {dur / cpu:.0f}x real time")
-            # the reference engine on a short slice of the same log
+            # both engines on the same log without its truth channels (or a slice of it)
             short = Path(tmp) / "short.mcap"
             with LogReader(log) as reader:
                 t0 = reader.time_range[0]
-                t1 = t0 + int(args.reference_s * 1e9)
+                t1 = (t0 + int(args.reference_s * 1e9) if args.reference_s > 0
+                      else reader.time_range[1] + 1)
                 with LogWriter(short, overwrite=True) as w:
                     chans = {}
                     for topic, info in reader.channels.items():
