@@ -732,10 +732,8 @@ def _match(step: complex, var_step: float, obs3: tuple[complex, float] | None,
         tol = 9.0
         if best_r <= tol:
             return [(*best1, step)]
-        for k in (2, 3):
+        for k in range(2, min(3, cand.size) + 1):
             combos = _combinations(cand, k)
-            if combos.shape[0] == 0:
-                break
             r = resid(combos, step, s3)
             i = int(np.argmin(r))
             if r[i] < best_r:
@@ -747,10 +745,8 @@ def _match(step: complex, var_step: float, obs3: tuple[complex, float] | None,
         # pick that fits gives a residual of Gamma(2, 1), beyond 8 only 0.3 % of the
         # time, and the best of the ~10^3 pairs fits noise a little better still.
         score = best_r
-        for k in (2, 3):
+        for k in range(2, min(3, cand.size) + 1):
             combos = _combinations(cand, k)
-            if combos.shape[0] == 0:
-                break
             r = resid(combos, step, s3)
             i = int(np.argmin(r))
             if r[i] + SPLIT_GAIN * (k - 1) < score:
@@ -768,5 +764,4 @@ def _match(step: complex, var_step: float, obs3: tuple[complex, float] | None,
 
 
 def _combinations(cand: NDArray[np.int64], k: int) -> NDArray[np.int64]:
-    return np.array(list(itertools.combinations(cand.tolist(), k)),
-                    dtype=np.int64).reshape(-1, k)
+    return np.array(list(itertools.combinations(cand.tolist(), k)), dtype=np.int64)
