@@ -193,7 +193,7 @@ def _template(revs: Revolutions, roles: RevolutionRoles, params: ShearerParams,
 def unengaged(picks: LacingPicks, engagement: NDArray[np.float64]) -> NDArray[np.float64]:
     """Share of each pick's line not yet engaged, per revolution: ``(n, n_picks)``.
 
-    The web engages from the face side (:mod:`sim.lacing`): a line from ``a0`` to
+    The web engages from the face side (:mod:`model.lacing`): a line from ``a0`` to
     ``a0 + s`` is engaged by the part of the web engaged beyond ``a0``.
     """
     g = (engagement[:, None] - picks.start[None, :]) / picks.width[None, :]

@@ -45,7 +45,6 @@ part of the angle error (:data:`ANGLE_SD_RAD`, measured on the tuning seeds).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -53,6 +52,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from model.cutting import BREAKOUT_CHIPS, EDGE_FULL_CHIP_M, bench_chip
+from model.lacing import build_lacing
 from model.params import ShearerParams
 
 __all__ = ["ANGLE_SD_RAD", "LacingPicks", "Templates", "feed_coupling", "lacing_picks",
@@ -141,12 +142,8 @@ def templates(params: ShearerParams, *, drum: str, direction: float, leading: bo
     return Templates(out["T_c"], out["F_x"], out["F_y"])
 
 
-@functools.cache
-def _bench_chip() -> np.ufunc:
-    """The simulator's bench chip (a scalar kernel) over arrays."""
-    from sim._kernels import bench_chip
-
-    return np.frompyfunc(bench_chip, 5, 1)
+#: The bench chip (a scalar kernel) over arrays.
+_BENCH_CHIP = np.frompyfunc(bench_chip, 5, 1)
 
 
 def _pick_force(params: ShearerParams, direction: float, leading: bool,
@@ -156,18 +153,16 @@ def _pick_force(params: ShearerParams, direction: float, leading: bool,
 
     The milling model of ``sim/_kernels.py`` :func:`cut_drum` in coal of unit hardness
     and mean chip breakage: chip :math:`h = f\max(d\cos\psi, 0)`, for the trailing
-    drum faded to the bench by :func:`sim._kernels.bench_chip`;
+    drum faded to the bench by :func:`model.cutting.bench_chip`;
     :math:`F_c = K_c\,s\,h + F_{edge}\min(h/h_e, 1)`.
     """
-    from sim.machine import BREAKOUT_CHIPS, EDGE_FULL_CHIP_M
-
     c = direction * np.cos(psi)
     h = feed * np.maximum(c, 0.0)
     if not leading:
         R = params.drum.radius
         s_b = (params.seam.height - params.drum.diameter - R) / R
         gap = R * (s_b - np.sin(psi))
-        h = np.asarray(_bench_chip()(gap, h, np.sin(psi), c, BREAKOUT_CHIPS), dtype=np.float64)
+        h = np.asarray(_BENCH_CHIP(gap, h, np.sin(psi), c, BREAKOUT_CHIPS), dtype=np.float64)
         h = np.where(c > 0.0, h, 0.0)
     cut = params.cutting
     return np.asarray(cut.K_c_coal * width * h
@@ -244,9 +239,7 @@ class LacingPicks:
 
 
 def lacing_picks(params: ShearerParams) -> LacingPicks:
-    """Pick angles and line shares of the lacing (:func:`sim.lacing.build_lacing`)."""
-    from sim.lacing import build_lacing
-
+    """Pick angles and line shares of the lacing (:func:`model.lacing.build_lacing`)."""
     lac = build_lacing(params.drum)
     share = lac.line_width_m[lac.line_of_pick] / params.drum.web
     start = lac.line_start_m[lac.line_of_pick] / params.drum.web

@@ -3,7 +3,7 @@
 The forces come from mechanisms (paper Sec. 5; physics.md), never from the estimator's
 shaping filters: a per-pick milling model of two laced drums cutting a face with
 heterogeneous coal and rock bands (:mod:`sim._kernels`, :mod:`sim.geology`,
-:mod:`sim.lacing`), induction cutter motors, speed-controlled haulage with load control
+:mod:`model.lacing`), induction cutter motors, speed-controlled haulage with load control
 and load-share bias, hydraulic ranging cylinders under horizon control and spring-damper
 skids with Coulomb friction, all driving the exact rigid-body model of :mod:`model.plant`.
 Sensors sample the simulated physics at their own rates with COTS noise

@@ -37,6 +37,7 @@ from __future__ import annotations
 import numpy as np
 
 from model._jit import kernel
+from model.cutting import bench_chip
 from model.measurement import accel_map, h_eps_jacobians
 from model.plant import iL_r, iL_theta, imu, iP, iQ, iR_h, iR_s, iS_s, mass_matrix, rhs
 
@@ -288,51 +289,6 @@ def arm_command(z: np.ndarray, pv: np.ndarray, cv: np.ndarray, face: np.ndarray,
         ratio = min(max(y_d / L, -1.0), 1.0)
         out[d] = alpha + np.arcsin(ratio)
     return out[0], out[1]
-
-
-@kernel
-def ramp_integral(z: float) -> float:
-    """Antiderivative of ``clip(z, 0, 1)`` that is zero for ``z <= 0``."""
-    if z <= 0.0:
-        return 0.0
-    if z >= 1.0:
-        return z - 0.5
-    return 0.5 * z * z
-
-
-@kernel
-def bench_chip(gap: float, h: float, s_up: float, c_up: float, breakout: float) -> float:
-    r"""Chip thickness a trailing-drum pick still cuts as it rises to the bench [m].
-
-    The bench is the free surface the leading drum left, ``gap`` above the pick tip
-    (negative once the tip is past it). Two mechanisms replace the step to zero that a
-    tip-only test (cut while the tip is below the bench) would give:
-
-    - *Chip depth.* The chip is the layer from the tip (radius :math:`R`) inwards to
-      the previous pick's path (:math:`R - h`). Layer :math:`u \in [0, h]` inwards of
-      the tip lies :math:`u s` lower (``s_up`` = :math:`\sin` of the pick's angle above
-      the drum's horizontal, :math:`s > 0` above the axis), so its gap to the bench is
-      :math:`\gamma + u s`: the deeper part of the chip reaches the bench after the tip.
-    - *Breakout to the free surface.* A pick breaks coal by tensile cracks from its tip
-      that run to the nearest free surface (Evans). Once the ligament between a layer
-      and the bench, along the pick's path, is shorter than one breakout length
-      :math:`\ell_b` = ``breakout`` chip thicknesses, the ligament spalls out to the
-      bench instead of forming a full chip. Where in its chip cycle a pick arrives is
-      random, so on average the force of that layer falls linearly over the last
-      :math:`\ell_b` of path. The tip rises at ``c_up`` (:math:`\cos` of its angle from
-      the travel direction) per unit path, so the fall spans the vertical gap
-      :math:`L = \ell_b c`.
-
-    Together :math:`h_{eff} = \int_0^h \mathrm{clip}((\gamma + u s)/L, 0, 1)\,du`, in
-    closed form through :func:`ramp_integral`. The coal in the ligament still comes away
-    (with the last chip), at lower specific energy: relieved cutting next to a free face.
-    """
-    L = max(breakout * h * c_up, 1e-9)
-    z0 = gap / L
-    if abs(s_up) * h < 1e-6 * L:
-        return h * min(max(z0, 0.0), 1.0)
-    z1 = (gap + h * s_up) / L
-    return max(L / s_up * (ramp_integral(z1) - ramp_integral(z0)), 0.0)
 
 
 @kernel

@@ -20,12 +20,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from model.lacing import Lacing, build_lacing
 from model.params import ShearerParams
 
 from . import _kernels as kern
 from .events import ContactTracker, TruthEvent
 from .geology import build_face, hardness_profile, random_bands
-from .lacing import Lacing, build_lacing
 from .machine import pack_constants, rest_state, true_strain_gains
 from .scenarios import PassSpec, Scenario
 

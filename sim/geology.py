@@ -91,7 +91,7 @@ def _band_shape(x: np.ndarray, band: Band, taper: float) -> np.ndarray:
 
 #: Length of coal a pick's force averages (boxcar-equivalent width) [m]: the breakage
 #: zone of one chip, crushed zone and chip, which reaches the breakout length ahead of
-#: the tip (:data:`sim.machine.BREAKOUT_CHIPS` = 4 chip thicknesses of a mean chip of
+#: the tip (:data:`model.cutting.BREAKOUT_CHIPS` = 4 chip thicknesses of a mean chip of
 #: about 45-60 mm at 6 m/min).
 PICK_AVERAGING_M = 0.2
 

@@ -13,34 +13,13 @@ import math
 import numpy as np
 
 from model import plant
+from model.cutting import BREAKOUT_CHIPS, EDGE_FULL_CHIP_M
 from model.params import ShearerParams
 
 from . import _kernels as kern
 from .geology import Face
 
-__all__ = ["BREAKOUT_CHIPS", "EDGE_FULL_CHIP_M", "breakdown_slip", "pack_constants",
-           "rest_state", "true_strain_gains"]
-
-# Pick-scale constants of the cutting model. They are simulator physics, not machine
-# data, and [cutting] has no keys for them yet (model/params.py would need them).
-
-#: Chip thickness at which a pick's edge (rubbing) force is fully built up [m]. The
-#: edge force is carried by the part of the tip that is in the coal: a conical tungsten
-#: carbide tip about 25 mm across with a cone angle of about 90 deg is buried at a depth
-#: of about half its width, so the force grows with the chip over its first ~ 12 mm (at
-#: entry, where the milling chip starts from zero, and at the bench) instead of
-#: switching on and off with the engagement.
-EDGE_FULL_CHIP_M = 0.012
-
-#: Breakout length at a free surface, in chip thicknesses [-]
-#: (:func:`sim._kernels.bench_chip`). A pick frees a chip by a tensile crack from its
-#: tip to the nearest free surface (Evans); for breakout angles of 20-30 deg that crack
-#: reaches about 2-3 chip thicknesses ahead, and where in its chip cycle (another chip
-#: length) a pick arrives near the bench is random. Once the bench is within that reach
-#: the rest of the ligament spalls out to it, so on average the force fades out over
-#: the last ~ 4 chip thicknesses of path (~ 0.25 m at 6 m/min).
-BREAKOUT_CHIPS = 4.0
-
+__all__ = ["breakdown_slip", "pack_constants", "rest_state", "true_strain_gains"]
 
 def breakdown_slip(rated_slip: float, breakdown_ratio: float) -> float:
     r"""Kloss breakdown slip from the rated point.

@@ -45,7 +45,7 @@ def test_demo_events_are_found(demo_report: tuple[Path, dict[str, Any]]) -> None
     assert p["drum"] == "right"
     assert 55.0 <= (p["start_time_ns"] - t0) * 1e-9 <= 60.0   # lost at 55 s
     assert (p["detected_time_ns"] - t0) * 1e-9 <= 55.0 + 20 * 1.35
-    # pick 12 sits at 1.161 rad (sim/lacing.py); the neighbouring vane lines are
+    # pick 12 sits at 1.161 rad (model/lacing.py); the neighbouring vane lines are
     # 0.18 rad away
     assert abs(math.remainder(p["pick_angle_rad"] - 1.161, 2 * math.pi)) < 0.15
     assert 12 in [c["pick_index"] for c in p["candidates"]]

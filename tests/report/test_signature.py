@@ -16,11 +16,10 @@ import math
 import numpy as np
 import pytest
 
+from model.cutting import BREAKOUT_CHIPS, EDGE_FULL_CHIP_M, bench_chip
+from model.lacing import build_lacing
 from model.params import ShearerParams
 from report.signature import feed_coupling, lacing_picks, templates
-from sim._kernels import bench_chip
-from sim.lacing import build_lacing
-from sim.machine import BREAKOUT_CHIPS, EDGE_FULL_CHIP_M
 from tests.conftest import assert_close
 
 N = 7200

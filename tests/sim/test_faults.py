@@ -12,10 +12,10 @@ import math
 import numpy as np
 import pytest
 
+from model.lacing import build_lacing
 from model.params import ShearerParams
 from sim import Band, PickFailure, build_scenario
 from sim import _kernels as kern
-from sim.lacing import build_lacing
 from tests.sim.analysis import COL, order_fit, sync_average
 from tests.sim.conftest import SEED, record, with_changes
 

@@ -16,8 +16,8 @@ import math
 import numpy as np
 import pytest
 
+from model.cutting import bench_chip
 from model.params import ShearerParams
-from sim import _kernels as kern
 from sim import build_scenario
 from tests.sim.analysis import order_residual
 from tests.sim.conftest import record
@@ -54,7 +54,7 @@ def test_forces_are_offset_plus_drum_orders_up_to_14(
 
 
 def test_bench_chip_fades_continuously_to_zero_at_the_bench() -> None:
-    """The trailing drum's chip near the bench (sim._kernels.bench_chip): full far below
+    """The trailing drum's chip near the bench (model.cutting.bench_chip): full far below
     it, zero once the chip's inner edge is past it, continuous and monotone in between,
     and equal to the layer-by-layer integral it stands for."""
     h, breakout = 0.06, 4.0
@@ -62,7 +62,7 @@ def test_bench_chip_fades_continuously_to_zero_at_the_bench() -> None:
     s_up, c_up = math.sin(theta), math.cos(theta)
     L = breakout * h * c_up
     gaps = np.linspace(-2.0 * h, 2.0 * L, 4001)
-    he = np.array([kern.bench_chip(g, h, s_up, c_up, breakout) for g in gaps])
+    he = np.array([bench_chip(g, h, s_up, c_up, breakout) for g in gaps])
     assert np.all(he[gaps >= L] == pytest.approx(h, rel=1e-12))
     assert np.all(he[gaps <= -h * s_up] == 0.0)
     step = gaps[1] - gaps[0]
@@ -71,7 +71,7 @@ def test_bench_chip_fades_continuously_to_zero_at_the_bench() -> None:
     u = (np.arange(20000) + 0.5) / 20000 * h
     for g in (-0.5 * h * s_up, 0.3 * L, 0.9 * L):
         layers = np.clip((g + u * s_up) / L, 0.0, 1.0).mean() * h
-        assert kern.bench_chip(g, h, s_up, c_up, breakout) == pytest.approx(layers, rel=1e-6)
+        assert bench_chip(g, h, s_up, c_up, breakout) == pytest.approx(layers, rel=1e-6)
     # A pick level with the axis (no chip height): the tip's own taper.
-    assert kern.bench_chip(0.5 * breakout * h, h, 0.0, 1.0, breakout) == pytest.approx(
+    assert bench_chip(0.5 * breakout * h, h, 0.0, 1.0, breakout) == pytest.approx(
         0.5 * h, rel=1e-12)
