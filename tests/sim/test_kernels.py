@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from model import measurement, plant
+from model import cutting, measurement, plant
 from model.params import ShearerParams
 from sim import _kernels as kern
 from sim import build_scenario
@@ -15,7 +15,9 @@ from tests.conftest import assert_close
 from tests.sim.conftest import SEED, record
 
 _SIM_KERNELS = ("spd_solve", "grid_index", "grid_interp", "drum_centres", "arm_command",
-                "ramp_integral", "bench_chip", "cut_drum", "derivative", "integrate_block")
+                "cut_drum", "derivative", "integrate_block")
+#: model kernels that call each other (rebuilt on the twin's globals like the sim's)
+_CUTTING_KERNELS = ("ramp_integral", "bench_chip")
 _MODEL_KERNELS = {"mass_matrix": plant, "rhs": plant, "accel_map": measurement,
                   "h_eps_jacobians": measurement}
 
@@ -25,10 +27,11 @@ def numpy_twin() -> Any:
     glb: dict[str, Any] = dict(kern.integrate_block.py_func.__globals__)
     for name, module in _MODEL_KERNELS.items():
         glb[name] = getattr(module, name).py_func
-    for name in _SIM_KERNELS:
-        fn = getattr(kern, name).py_func
-        glb[name] = types.FunctionType(fn.__code__, glb, name, fn.__defaults__,
-                                       fn.__closure__)
+    for module, names in ((cutting, _CUTTING_KERNELS), (kern, _SIM_KERNELS)):
+        for name in names:
+            fn = getattr(module, name).py_func
+            glb[name] = types.FunctionType(fn.__code__, glb, name, fn.__defaults__,
+                                           fn.__closure__)
     return glb["integrate_block"]
 
 
