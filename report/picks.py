@@ -649,9 +649,8 @@ def _sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.float64],
         return None
     j = np.array(lost_j, dtype=np.int64)
     miss = unengaged(picks, e[use])[:, j]
-    xs = zs[use] + miss @ (picks.share[j] * np.exp(1j * picks.angle_rad[j]))
-    xs3 = None if zs3 is None else (
-        zs3[use] + miss @ (picks.share[j] * np.exp(3j * picks.angle_rad[j])))
+    xs = zs[use] + miss @ picks.step(1)[j]
+    xs3 = None if zs3 is None else zs3[use] + miss @ picks.step(3)[j]
     var_s = max(_noise_var(xs), 0.5 * var)
     C = np.concatenate(([0.0 + 0.0j], np.cumsum(xs)))
     steps = _segment_steps(C, xs, 0, xs.shape[0], var_s, kappa, st)
@@ -680,21 +679,21 @@ def _match(step: complex, var_step: float, obs3: tuple[complex, float] | None,
            ) -> list[tuple[int, float, list[tuple[int, float]], complex]]:
     r"""The picks whose loss best explains ``step`` (and its order-3 step ``obs3``).
 
-    Each candidate ``j`` predicts :math:`(s_j/w) e^{i\varphi_j}` at order 1 and
-    :math:`(s_j/w) e^{3i\varphi_j}` at order 3; each step's variance adds the templates'
-    systematic angle and amplitude errors. With order 1 alone: one pick unless its
-    normalised residual is beyond about three standard deviations, then the most likely
-    pair, then triple (picks lost during one stop or sump-in). With order 3 too: the
-    pair (triple) when it lowers the residual by :data:`SPLIT_GAIN` (twice that). Two
-    picks 110 degrees apart add up to one pick between them at order 1; at order 3 they
-    are 330 degrees apart and add up to twice the share. For each pick: index,
-    posterior probability among the candidates, the three most likely candidates and
-    its share of the step.
+    Each candidate ``j`` predicts :math:`g_j (s_j/w) e^{i\varphi_j}` at order 1 and
+    :math:`g_j (s_j/w) e^{3i\varphi_j}` at order 3 (:meth:`LacingPicks.step`); each
+    step's variance adds the templates' systematic angle and amplitude errors. With
+    order 1 alone: one pick unless its normalised residual is beyond about three
+    standard deviations, then the most likely pair, then triple (picks lost during one
+    stop or sump-in). With order 3 too: the pair (triple) when it lowers the residual by
+    :data:`SPLIT_GAIN` (twice that). Two picks 110 degrees apart add up to one pick
+    between them at order 1; at order 3 they are 330 degrees apart and add up to twice
+    the share. For each pick: index, posterior probability among the candidates, the
+    three most likely candidates and its share of the step.
     """
-    pred = picks.share * np.exp(1j * picks.angle_rad)
-    sys_var = (picks.share * ANGLE_SD_RAD) ** 2 + (picks.share * st.amplitude_sd) ** 2
-    pred3 = picks.share * np.exp(3j * picks.angle_rad)
-    sys3 = (picks.share * ANGLE3_SD_RAD) ** 2 + (picks.share * st.amplitude_sd) ** 2
+    pred = picks.step(1)
+    sys_var = np.abs(pred) ** 2 * (ANGLE_SD_RAD ** 2 + st.amplitude_sd ** 2)
+    pred3 = picks.step(3)
+    sys3 = np.abs(pred3) ** 2 * (ANGLE3_SD_RAD ** 2 + st.amplitude_sd ** 2)
     avail = np.array([j not in lost for j in range(picks.n)])
     if not avail.any():
         avail[:] = True

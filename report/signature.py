@@ -106,13 +106,14 @@ def templates(params: ShearerParams, *, drum: str, direction: float, leading: bo
     sigma = 1.0 if drum == "left" else -1.0
     r_n = params.cutting.r_n_coal
     psi = (np.arange(_N_GRID) + 0.5) * (2.0 * math.pi / _N_GRID)
-    lac = lacing_picks(params)
+    lac = build_lacing(params.drum)
+    line_share = lac.line_width_m[lac.line_of_pick] / params.drum.web
     if share is None:
-        share = float(np.max(lac.share))
+        share = float(np.max(line_share))
     feed = feed_ratio * params.haulage.cut_speed * math.pi / params.drum.speed
     width = share * params.drum.web
     # mean torque: every pick of the lacing at the nominal feed
-    widths, count = np.unique(lac.share * params.drum.web, return_counts=True)
+    widths, count = np.unique(line_share * params.drum.web, return_counts=True)
     T_mean = sigma * R * sum(n * float(np.mean(_pick_force(params, direction, leading, psi,
                                                            feed, float(s))))
                              for s, n in zip(widths, count, strict=True))
@@ -211,8 +212,9 @@ def feed_coupling(params: ShearerParams, *, drum: str, direction: float,
     G0 = float(g.mean())
     G1 = complex(2.0 * np.mean(g * np.exp(-1j * chi)))
     chi_in = float(np.angle(np.mean(front * np.exp(1j * chi)))) - math.pi / 2.0
-    lac = lacing_picks(params)
-    lam2 = complex(np.sum(lac.share * np.exp(2j * sigma * lac.angle_rad)) / np.sum(lac.share))
+    lac = build_lacing(params.drum)
+    s = lac.line_width_m[lac.line_of_pick]
+    lam2 = complex(np.sum(s * np.exp(2j * sigma * lac.phase_rad)) / np.sum(s))
     beta = -(1j / math.pi) * (G1 / G0) * np.exp(1j * chi_in)
     beta2 = (1j / math.pi) * (G1 / G0) * np.exp(-1j * chi_in) * lam2
     if sigma < 0:
@@ -222,12 +224,15 @@ def feed_coupling(params: ShearerParams, *, drum: str, direction: float,
 
 @dataclass(frozen=True, slots=True)
 class LacingPicks:
-    """The drum's picks: angle from the reference angle [rad], line share ``s_j / w``
-    and where the pick's line starts from the face side, as a share of the web."""
+    """The drum's picks: angle from the reference angle [rad], line share ``s_j / w``,
+    where the pick's line starts from the face side (a share of the web), and the gain
+    of its template over a vane pick's at drum orders 1 and 3 (:func:`lacing_picks`)."""
 
     angle_rad: NDArray[np.float64]
     share: NDArray[np.float64]
     start: NDArray[np.float64]
+    gain1: NDArray[np.float64]
+    gain3: NDArray[np.float64]
 
     @property
     def width(self) -> NDArray[np.float64]:
@@ -237,11 +242,44 @@ class LacingPicks:
     def n(self) -> int:
         return int(self.angle_rad.shape[0])
 
+    def step(self, order: int = 1) -> NDArray[np.complex128]:
+        r"""What each pick's loss adds to the drum's imbalance at ``order`` (1 or 3):
+        :math:`g_j\,(s_j/w)\,e^{ikarphi_j}`."""
+        gain = self.gain1 if order == 1 else self.gain3
+        return np.asarray(gain * self.share * np.exp(1j * order * self.angle_rad),
+                          dtype=np.complex128)
+
+
+#: The quantity whose coefficient each order's imbalance reads (:mod:`report.picks`).
+_IMBALANCE_QUANTITY = {1: "T_c", 3: "F_x"}
+
 
 def lacing_picks(params: ShearerParams) -> LacingPicks:
-    """Pick angles and line shares of the lacing (:func:`model.lacing.build_lacing`)."""
+    """Pick angles, line shares and template gains of the lacing
+    (:func:`model.lacing.build_lacing`).
+
+    The imbalance is normalised by a vane pick's template (:mod:`report.picks`), so a
+    pick on a narrower line moves it by its share times the gain
+    :math:`|S_k(s_j)/S_k(s_{vane})|` of its own template: the edge force weighs more on
+    a narrow line. For an end-ring pick (1/64 of the web) that is 1.07-1.09 at order 1
+    (torque) over the drum's four roles, 1.04 at order 3 (horizontal force); on the
+    tuning and development shifts' found ring picks the step read 1.08 of the share
+    against the vane picks' 0.98.
+    """
     lac = build_lacing(params.drum)
-    share = lac.line_width_m[lac.line_of_pick] / params.drum.web
-    start = lac.line_start_m[lac.line_of_pick] / params.drum.web
-    return LacingPicks(np.asarray(lac.phase_rad, dtype=float), np.asarray(share, dtype=float),
-                       np.asarray(start, dtype=float))
+    share = np.asarray(lac.line_width_m[lac.line_of_pick] / params.drum.web, dtype=float)
+    start = np.asarray(lac.line_start_m[lac.line_of_pick] / params.drum.web, dtype=float)
+    vane = float(np.max(share))
+    roles = [(direction, leading) for direction in (1.0, -1.0) for leading in (True, False)]
+    ref = [templates(params, drum="left", direction=d, leading=lead, n_orders=3, share=vane)
+           for d, lead in roles]
+    gains: dict[int, NDArray[np.float64]] = {1: np.ones_like(share), 3: np.ones_like(share)}
+    for s in np.unique(share[share < vane]):
+        own = [templates(params, drum="left", direction=d, leading=lead, n_orders=3,
+                         share=float(s)) for d, lead in roles]
+        for order, quantity in _IMBALANCE_QUANTITY.items():
+            gains[order][share == s] = np.mean(
+                [abs(o.of(quantity)[order] / r.of(quantity)[order])
+                 for o, r in zip(own, ref, strict=True)])
+    return LacingPicks(np.asarray(lac.phase_rad, dtype=float), share, start,
+                       gains[1], gains[3])

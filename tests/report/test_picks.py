@@ -1,8 +1,8 @@
 """The pick-failure detector on synthetic imbalance series (fixed seeds).
 
-The imbalance of a drum is its lost picks' shares at their angles plus noise
-(:mod:`report.signature`); the noise here is white, complex Gaussian, of the size the
-estimator gives (2.5 % of the web per revolution).
+The imbalance of a drum is its lost picks' shares (times their templates' gains) at
+their angles plus noise (:mod:`report.signature`); the noise here is white, complex
+Gaussian, of the size the estimator gives (2.5 % of the web per revolution).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def picks(params: ShearerParams) -> LacingPicks:
 
 
 def _lost(picks: LacingPicks, j: int, order: int = 1) -> complex:
-    return complex(picks.share[j] * np.exp(1j * order * picks.angle_rad[j]))
+    return complex(picks.step(order)[j])
 
 
 def _run(z: np.ndarray, picks: LacingPicks, segment: np.ndarray | None = None,

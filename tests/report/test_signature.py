@@ -102,6 +102,30 @@ def test_lost_pick_imbalance_is_its_share_at_its_angle(params: ShearerParams, dr
 
 
 @pytest.mark.parametrize(("drum", "direction", "leading"), [
+    ("right", 1.0, True), ("left", -1.0, True), ("left", 1.0, False), ("right", -1.0, False)])
+def test_what_a_lost_pick_adds_to_the_imbalance_the_report_reads(
+        params: ShearerParams, drum: str, direction: float, leading: bool) -> None:
+    # The report divides by a vane pick's template whichever pick is lost; an end-ring
+    # pick (1/64 of the web) then moves the imbalance by its share times its gain, which
+    # the brute-force drum gives to 1.5 % in every role (the gain is the four roles'
+    # mean: 1.073 leading, 1.086 trailing).
+    picks = lacing_picks(params)
+    S1 = templates(params, drum=drum, direction=direction, leading=leading).T_c[1]
+    for lost in (12, 37):
+        theta, T = _drum_torque(params, drum=drum, direction=direction, leading=leading,
+                                lost=(lost,))
+        z = _c(theta, T, 1) / float(np.mean(T)) / S1
+        expected = picks.step(1)[lost]
+        assert_close(z, expected, rtol=0, atol=0.015 * abs(expected),
+                     err_msg=f"pick {lost}")
+    ring = picks.share < picks.share.max()
+    assert_close(picks.gain1[ring], 1.08, rtol=0.01)
+    assert_close(picks.gain1[~ring], 1.0, rtol=1e-12)
+    # what a plain share would have missed, for the ring pick
+    assert abs(z - picks.share[37] * np.exp(1j * picks.angle_rad[37])) > 0.05 * abs(expected)
+
+
+@pytest.mark.parametrize(("drum", "direction", "leading"), [
     ("right", 1.0, True), ("left", 1.0, False)])
 def test_edge_force_and_breakout_move_the_template(params: ShearerParams, drum: str,
                                                    direction: float, leading: bool) -> None:
