@@ -33,8 +33,13 @@ SUMP_MIN_S = 20.0
 #: A drum cuts when its mean torque exceeds this share of the rated drum torque [-] ...
 CUTTING_TORQUE_FRACTION = 0.15
 #: ... and is in the coal at all above this share (the first lines of a sump-in, which
-#: the out-of-seam detector watches too) [-].
-TOUCHING_TORQUE_FRACTION = 0.04
+#: the out-of-seam detector watches too and learns the sump-in's baseline on) [-]. A
+#: free-running drum's drag reads 0.1-0.3 % (median between passes, simulated shifts
+#: 1, 11, 20, 25); at 4 % the baseline of a sump-in that met rock in its first lines was
+#: learned on the rock (tuning shift 11, fresh shift 25: episodes 0.21-0.23 m deep
+#: missed), at 1 % both are found and no episode is added on the tuning and
+#: development shifts.
+TOUCHING_TORQUE_FRACTION = 0.01
 #: Steady cutting: the torque is at least this share of its local median [-] ...
 STEADY_TORQUE_FRACTION = 0.8
 #: ... over this many cutting revolutions either side.
