@@ -511,29 +511,15 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
             zs3 = None if z3 is None else z3[ks]
             if zs3 is not None and not np.isfinite(zs3).all():
                 zs3 = None
-            found = _sump_in(z[ks], zs3, engagement[ks], picks, events, var, kappa, st)
-            if found is not None:
+            late = _late_sump_in(z[ks], zs3, engagement[ks], ks, picks, events, lost, var,
+                                 var3, kappa, drum, n_tests, level, level_var, level3,
+                                 level3_var, first, st)
+            if late is not None:
                 # The late sump-in is a segment of its own: its first level against the
                 # previous pass's last, its steps, and its last level is what the full
                 # web starts from (same role: only feed and engagement change).
-                use, xs, xs3, var_s, s_steps = found
-                ks = ks[use]
-                head = _Head(level, level_var, level3, level3_var,
-                             (st.role_change_sd * abs(level)) ** 2
-                             + st.healthy_sd ** 2 * first,
-                             (ROLE_CHANGE3_SD * abs(level3)) ** 2 + st.healthy_sd ** 2 * first)
-                events += head.events(xs, xs3, 0, s_steps[0].onset, ks, var_s, var3, kappa,
-                                      drum, picks, lost, n_tests, st)
-                for stp in s_steps:
-                    events += _step_events(stp, xs3, var3, kappa, ks, drum, picks, lost,
-                                           n_tests, st)
-                tail_at = slice(max(s_steps[-1].onset + 1, xs.shape[0] - st.refine_revs),
-                                xs.shape[0])
-                level = complex(xs[tail_at].mean())
-                level_var = var_s * float(kappa(xs[tail_at].size)) / xs[tail_at].size
-                if xs3 is not None:
-                    level3 = complex(xs3[tail_at].mean())
-                    level3_var = var3 * float(kappa(xs3[tail_at].size)) / xs3[tail_at].size
+                s_events, level, level_var, level3, level3_var = late
+                events += s_events
                 first = False
                 change_sd = st.sump_change_sd
         head = _Head(level, level_var, level3, level3_var,
@@ -613,6 +599,88 @@ def _step_events(stp: _Step, x3: ComplexArray | None, var3: float, kappa: _Kappa
                 var3 * (float(kappa(n_post)) / n_post + float(kappa(n_pre)) / n_pre))
     return _events(drum, int(idx[stp.onset]), int(idx[stp.detect]), stp.step, stp.var, obs3,
                    picks, lost, n_tests, st)
+
+
+def _late_sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.float64],
+                  ks: NDArray[np.int64], picks: LacingPicks, known: list[PickFailure],
+                  lost: set[int], var: float, var3: float, kappa: _Kappa, drum: str,
+                  n_tests: float, level: complex, level_var: float, level3: complex,
+                  level3_var: float, first: bool, st: PickSettings,
+                  ) -> tuple[list[PickFailure], complex, float, complex, float] | None:
+    """The late sump-in's events and the level the full web starts from (None: not used).
+
+    ``ks``: the sump-in's revolutions, ``e`` their engagement (:func:`_sump_in`). A pick
+    lost before the window on a line that engages within it grows in as its line
+    engages; where the line is not whole yet at the sump-in's end, the rest of it
+    would show at the full web's start and pass for another lost pick. So the level the
+    full web starts from adds what the lines of the picks found here do not yet engage
+    over the tail it is measured on.
+    """
+    found = _sump_in(zs, zs3, e, picks, known, var, kappa, st)
+    if found is None:
+        return None
+    use, xs, xs3, var_s, s_steps = found
+    at = ks[use]
+    head = _Head(level, level_var, level3, level3_var,
+                 (st.role_change_sd * abs(level)) ** 2 + st.healthy_sd ** 2 * first,
+                 (ROLE_CHANGE3_SD * abs(level3)) ** 2 + st.healthy_sd ** 2 * first)
+    events = head.events(xs, xs3, 0, s_steps[0].onset, at, var_s, var3, kappa, drum, picks,
+                         lost, n_tests, st)
+    for stp in s_steps:
+        found_here = _step_events(stp, xs3, var3, kappa, at, drum, picks, lost, n_tests, st)
+        for pf in found_here:
+            _line_by_engagement(pf, stp, xs, e[use], picks, lost, var_s)
+        events += found_here
+    tail_at = slice(max(s_steps[-1].onset + 1, xs.shape[0] - st.refine_revs), xs.shape[0])
+    n_tail = xs[tail_at].size
+    j = np.array([pf.pick_index for pf in events], dtype=np.int64)
+    rest = unengaged(picks, e[use][tail_at])[:, j].mean(axis=0)
+    level = complex(xs[tail_at].mean() + rest @ picks.step(1)[j])
+    level_var = var_s * float(kappa(n_tail)) / n_tail
+    if xs3 is not None:
+        level3 = complex(xs3[tail_at].mean() + rest @ picks.step(3)[j])
+        level3_var = var3 * float(kappa(n_tail)) / n_tail
+    return events, level, level_var, level3, level3_var
+
+
+def _line_by_engagement(pf: PickFailure, stp: _Step, xs: ComplexArray,
+                        e: NDArray[np.float64], picks: LacingPicks, lost: set[int],
+                        var: float) -> None:
+    """Choose among a sump-in step's candidate picks by how the step came in.
+
+    A pick lost during the sump-in on a line already engaged is a sharp step at its
+    loss; one lost before it on a line engaging there grows in with its line's
+    engagement (:func:`unengaged`). Neighbouring vane lines are 0.18 rad apart, within
+    the angle's uncertainty, and engage a sixteenth of the web apart: the series around
+    the step, fitted with each candidate's own shape (its level before the step, its
+    template step), tells which. ``pf`` is updated in place (and ``lost``).
+    """
+    cands = [c for c, _ in pf.candidates]
+    if len(cands) < 2:
+        return
+    span = slice(stp.pre.start, stp.post.stop)
+    k = np.arange(span.start, span.stop)
+    before = complex(xs[stp.pre].mean())
+    e_on = float(e[stp.onset])
+    seen = 1.0 - unengaged(picks, e[span])
+    step = picks.step(1)
+    logl = []
+    for c in cands:
+        if e_on >= picks.start[c] + picks.width[c]:
+            shape = (k >= stp.onset).astype(float)        # lost here, its line engaged
+        else:
+            shape = seen[:, c]                            # lost before, its line engaging
+        logl.append(-float(np.sum(np.abs(xs[span] - before - step[c] * shape) ** 2)) / var)
+    w = np.exp(np.array(logl) - max(logl))
+    w /= w.sum()
+    best = cands[int(np.argmax(w))]
+    if best != pf.pick_index and best not in lost:
+        lost.discard(pf.pick_index)
+        lost.add(best)
+        pf.pick_index = best
+    if best == pf.pick_index:
+        pf.pick_index_probability = float(w.max())
+    pf.candidates = sorted(zip(cands, w.tolist(), strict=True), key=lambda cw: -cw[1])
 
 
 def _sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.float64],

@@ -228,6 +228,28 @@ def test_sump_in_adds_no_event_on_a_drum_with_a_deep_line_lost(picks: LacingPick
         assert [ev.pick_index for ev in events] == [26], f"seed {seed}"
 
 
+def test_pick_whose_line_is_still_engaging_as_the_sump_in_ends_is_one_event(
+        picks: LacingPicks) -> None:
+    # The first sump-in of a log (a healthy drum so far) on a drum that lost pick 27 on
+    # the deepest vane line (0.94-1.0 of the web) in the stop before: its line engages
+    # in the sump-in's last revolutions and is not whole when the full web starts (here
+    # at 0.985 of the web). The sump-in finds it growing in; the rest of its line at the
+    # full web's start is no second lost pick (fresh shift 27 reported an end-ring pick
+    # there, 0.0235 of the web, before the full web's level counted that rest).
+    for seed in range(4):
+        rng = np.random.default_rng(70 + seed)
+        n_sump, n_full = 60, 500
+        n = n_sump + n_full
+        e = np.ones(n)
+        e[:n_sump] = np.linspace(0.8, 0.985, n_sump)
+        z = complex_noise(rng, n, 0.006) + _lost(picks, 27) * (1.0 - unengaged(picks, e)[:, 27])
+        sump = np.zeros(n, dtype=bool)
+        sump[:n_sump] = True
+        events, _ = detect_pick_failures(z, ~sump, np.zeros(n, dtype=np.int64), "left",
+                                         picks, sump=sump, engagement=e)
+        assert [ev.pick_index for ev in events] == [27], f"seed {seed}"
+
+
 def test_two_picks_lost_together_are_two_events(picks: LacingPicks) -> None:
     rng = np.random.default_rng(18)
     z = complex_noise(rng, 600, SD)
