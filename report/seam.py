@@ -264,15 +264,23 @@ def detect_out_of_seam(
             ds.slow_rev.clear()
             ds.slow_edge.clear()
         smooth[drum][i] = sm
+        # where the present run of the score above the lower threshold began (in a
+        # sump-in the long average can stay between the thresholds for many revolutions
+        # before it crosses the upper one)
+        if sm <= st.off_score:
+            ds.above_from = None
+        elif ds.above_from is None and not ds.on:
+            ds.above_from = (ds.rising_from if ds.rising_from is not None
+                             else (i if edge > st.off_score or not ro.slow[i]
+                                   else _first_above(ds.slow_rev, ds.slow_edge,
+                                                     st.off_score, i)))
         # --- hysteresis ---
         if not ds.on and sm > st.on_score:
             ds.on = True
             ds.below = 0
             ds.peak = edge
             # the episode started where the score first rose above the lower threshold
-            ds.start = (ds.rising_from if ds.rising_from is not None
-                        else (i if edge > st.off_score or not ro.slow[i]
-                              else _first_above(ds.slow_rev, ds.slow_edge, st.off_score, i)))
+            ds.start = ds.above_from if ds.above_from is not None else i
             ds.last_hi = i
             role.pending.clear()                    # its onset is no baseline
         elif ds.on:
@@ -385,6 +393,7 @@ class _DrumState:
     peak: float = 0.0
     last_t: int = 0
     rising_from: int | None = None
+    above_from: int | None = None
     recent: deque[float] = field(default_factory=deque)
     slow_dev: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=SLOW_REVS))
     slow_rev: deque[int] = field(default_factory=lambda: deque(maxlen=SLOW_REVS))
@@ -393,6 +402,7 @@ class _DrumState:
     def forget(self) -> None:
         """Drop the scores of the revolutions so far (none carries into what follows)."""
         self.rising_from = None
+        self.above_from = None
         self.recent.clear()
         self.slow_dev.clear()
         self.slow_rev.clear()
@@ -407,6 +417,7 @@ class _DrumState:
         # the next episode starts where its own score rises, never at this one's start
         # (a pause, a new pass or max_episode_revs closed it while the score stayed up)
         self.rising_from = None
+        self.above_from = None
         return _make(drum, r, self.start, self.last_hi, open_end, score[drum], dx[drum],
                      dy[drum], rho[drum], dl[drum], st)
 

@@ -213,3 +213,33 @@ def test_episode_in_a_sump_in_ends_with_the_rock_though_the_ratios_drift() -> No
     contact, first, last = got[0]
     assert contact == "roof"
     assert abs(first - 170) <= 3 and abs(last - 299) <= 3
+
+
+def test_episode_in_a_sump_in_starts_where_its_score_first_rose() -> None:
+    # A shallow band met in a sump-in: its long-averaged score stays between the two
+    # thresholds until the band deepens 40 revolutions later. The episode starts where
+    # the score first rose above the lower threshold (the hysteresis's rule), not at the
+    # latest rise of the short score before it crossed the upper one (evaluation shift
+    # 13's last episode started 2.28 m late that way).
+    rng = np.random.default_rng(31)
+    n = 400
+    r, ro = _drum("right", n, True)
+    ro = dataclasses.replace(ro, slow=np.ones(n, dtype=bool))
+    x = np.full(n, COAL[True][0])
+    y = np.full(n, COAL[True][1])
+    rx, ry = rock_direction(True, "roof")
+    rho = np.zeros(n)
+    rho[150:300] = 0.007
+    rho[190:300] = 0.04
+    x = (x + rho * rx) / (1.0 + rho)
+    y = (y + rho * ry) / (1.0 + rho)
+    sd = 0.004
+    f = SeamFeatures(x + sd * rng.standard_normal(n), y + sd * rng.standard_normal(n),
+                     np.full(n, 8e3))
+    found, smooth = detect_out_of_seam({"right": r}, {"right": ro}, {"right": f})
+    got = [(e.contact, e.first_rev, e.last_rev) for e in found]
+    assert len(got) == 1, got
+    # the set-up: below the upper threshold until the band deepens
+    assert np.nanmax(smooth["right"][150:188]) < SeamSettings().on_score
+    assert got[0][0] == "roof"
+    assert abs(got[0][1] - 150) <= 8 and abs(got[0][2] - 299) <= 3
