@@ -84,11 +84,21 @@ def basis_integral(theta0: float, omega: float, tau: float, order: int, kind: in
 
 @_jit
 def rows_work(order_of: np.ndarray) -> np.ndarray:
-    """Scratch of :func:`averaged_rows` and :func:`compact_rows` for a design's orders."""
+    """Scratch of :func:`averaged_rows` and :func:`compact_rows` for a design's orders.
+
+    Planes 0-5 are :func:`averaged_rows`' sums, plane 6 the offset of
+    :func:`compact_rows`; plane 7 (not scratch) marks the drum orders some state has:
+    ``work[7, 0, k]`` is 1 for those, 0 for the orders the angle-addition recurrence
+    only passes through (the odd ones of an even-order design).
+    """
     kmax = 0
     for s in range(order_of.shape[0]):
         kmax = max(kmax, order_of[s])
-    return np.empty((7, 2, kmax + 1))
+    work = np.empty((8, 2, kmax + 1))
+    work[7].fill(0.0)
+    for s in range(order_of.shape[0]):
+        work[7, 0, order_of[s]] = 1.0
+    return work
 
 
 @_jit
@@ -122,7 +132,8 @@ def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: i
     # planes of work: 0, 1 cos(k theta), sin(k theta) at the step time; 2, 3 the mean
     # cos(k theta(tau_i)), sin; 4, 5 the mean of their integrals, small-angle cases summed
     # apart from the closed forms below (indexed in place: a view costs an atomic
-    # reference count)
+    # reference count). Planes 2-5 are summed only at the orders some state has
+    # (work[7, 0, k], :func:`rows_work`): the recurrence passes through the others.
     kmax = work.shape[2] - 1
     for q in range(2, 6):
         for d in range(2):
@@ -145,6 +156,8 @@ def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: i
             c1, s1 = 1.0, 0.0
             for k in range(1, kmax + 1):
                 c1, s1 = c1 * ca1 - s1 * sa1, s1 * ca1 + c1 * sa1
+                if work[7, 0, k] == 0.0:
+                    continue
                 work[2, d, k] += c1
                 work[3, d, k] += s1
                 w = k * omega[d]
@@ -155,8 +168,9 @@ def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: i
                     work[4, d, k] += (s1 - work[1, d, k]) / w
                     work[5, d, k] += -(c1 - work[0, d, k]) / w
         for k in range(1, kmax + 1):
-            for q in range(2, 6):
-                work[q, d, k] /= n_s
+            if work[7, 0, k] != 0.0:
+                for q in range(2, 6):
+                    work[q, d, k] /= n_s
     for s in range(force_of.shape[0]):
         d = drum_of[force_of[s]]
         k = order_of[s]
@@ -171,6 +185,26 @@ def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: i
             hbar[s] = work[3, d, k]
             jbar[s] = work[5, d, k]
     return tbar
+
+
+@_jit
+def add_by_force(h: np.ndarray, x: np.ndarray, force_of: np.ndarray, y: np.ndarray) -> None:
+    """``y[force_of[s]] += h[s] * x[s]`` over the states ``s``, in state order.
+
+    A design's states come grouped by force (:meth:`model.shaping.ShapingDesign.layout`),
+    so each force's terms are summed in a local variable and added to ``y`` once: the
+    same sum, term by term, as adding each into ``y`` (which waits for the previous
+    store on every term).
+    """
+    n_s = force_of.shape[0]
+    s = 0
+    while s < n_s:
+        j = force_of[s]
+        acc = 0.0
+        while s < n_s and force_of[s] == j:
+            acc += h[s] * x[s]
+            s += 1
+        y[j] += acc
 
 
 @_jit
@@ -486,19 +520,18 @@ def solve_lower_vec(L: np.ndarray, v: np.ndarray, a: int, b: int, out: np.ndarra
 def downdate(P: np.ndarray, WT: np.ndarray, m: int, G: np.ndarray) -> None:
     r""":math:`P \leftarrow P - W W^T` for ``WT`` :math:`= W^T` (m, n), in place.
 
-    :math:`W W^T` by one BLAS product into the scratch ``G`` (n, n), its lower triangle
-    subtracted row by row and mirrored: ``P`` stays exactly symmetric. (OpenBLAS
-    returns :math:`W W^T` exactly symmetric; subtracting its symmetric part instead
-    would read it by columns too, which cost as much as the product.)
+    :math:`W W^T` by one BLAS product into the scratch ``G`` (n, n), subtracted whole,
+    row by row. OpenBLAS returns :math:`W^T W` exactly symmetric (each entry one sum
+    over the ``m`` rows in the same order; ``tests/estimator/test_kernels.py`` checks
+    it), so ``P`` stays exactly symmetric. Reading or writing by columns (to mirror a
+    triangle, or to subtract the symmetric part) costs more than the product at these
+    sizes: ~8 us at n = 99, on top of the product's 8 us and the 3 us subtraction.
     """
     n = P.shape[0]
     np.dot(WT[:m].T, WT[:m], G)
     for r in range(n):
-        for c in range(r + 1):
+        for c in range(n):
             P[r, c] -= G[r, c]
-    for r in range(1, n):
-        for c in range(r):
-            P[c, r] = P[r, c]
 
 
 #: Planes of the products array of :func:`measurement_maps`.
@@ -563,13 +596,15 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, u_k: np.ndarray, u_rate: 
                          hbar, jbar, work)
     # vec[0]: force-free accelerations at the inputs at the samples' mean time (linear
     # in u), f0(u_k) + tbar G u_rate; vec[1]: the forces y_bar; vec[2]: B y_bar
+    # (sums in local variables: a sum kept in an array entry waits for its own store
+    # on every term)
     vec.fill(0.0)
     for i in range(N_P):
-        vec[0, i] = f0_k[i]
+        acc = f0_k[i]
         for c in range(6):
-            vec[0, i] += tbar * G[i, c] * u_rate[c]
-    for s in range(n_f):
-        vec[1, force_of[s]] += hbar[s] * x_f[s]
+            acc += tbar * G[i, c] * u_rate[c]
+        vec[0, i] = acc
+    add_by_force(hbar, x_f, force_of, vec[1])
     for t in range(8):
         a = vec[1, t]
         if a != 0.0:
@@ -915,7 +950,8 @@ def run_filter(
         for jf_ in range(8):
             out_y[k, jf_] = 0.0
         for s in range(n_f):
-            out_y[k, force_of[s]] += hk[s] * (xs[N_P + s] * d[N_P + s])
+            x_f[s] = xs[N_P + s] * d[N_P + s]
+        add_by_force(hk, x_f, force_of, out_y[k])
         for jf_ in range(8):
             acc = 0.0
             a = force_start[jf_]
