@@ -270,6 +270,47 @@ def layout_from_sample(
     return layout
 
 
+#: The last layout and record dtype found per message type and record size (see
+#: :func:`_record_layout`).
+_LAST_LAYOUT: dict[tuple[MsgRegistry, str, int], tuple[FixedLayout, np.dtype[np.void]]] = {}
+
+
+def _record_layout(
+    registry: MsgRegistry, name: str, body: NDArray[np.uint8], itemsize: int
+) -> tuple[FixedLayout, np.dtype[np.void]] | None:
+    """:func:`layout_from_sample` and :func:`record_dtype` of a chunk's first record.
+
+    The chunks of a channel nearly always hold one layout: the one found last for the
+    type and record size is kept, and reused when the sample's string lengths are the
+    ones it records. That is the layout the walk would find: each string's offset
+    follows from the fields before it, so equal lengths in order give equal offsets (the
+    walk costs ~0.3 ms a chunk, a few percent of estimating a log).
+    """
+    key = (registry, name, itemsize)
+    last = _LAST_LAYOUT.get(key)
+    if last is not None and _strings_match(last[0], body):
+        return last
+    layout = layout_from_sample(registry, name, body)
+    if layout is None:
+        return None
+    found = (layout, record_dtype(layout, itemsize))
+    _LAST_LAYOUT[key] = found
+    return found
+
+
+def _strings_match(layout: FixedLayout, body: NDArray[np.uint8]) -> bool:
+    """Whether ``body`` holds, at each string of ``layout``, a string of its length
+    (the checks of :func:`layout_from_sample`'s walk)."""
+    if layout.size > len(body):
+        return False
+    for _leaf, off, n in layout.strings:
+        if off + 4 + n + 1 > len(body):
+            return False
+        if int(body[off : off + 4].view("<u4")[0]) != n + 1:
+            return False
+    return True
+
+
 def record_dtype(layout: FixedLayout, itemsize: int) -> np.dtype[np.void]:
     """The structured dtype of one Message record of ``layout`` (see module docstring).
 
@@ -374,10 +415,10 @@ def decode_records(
         itemsize = 9 + int(u8[first + 1 : first + 9].view("<u8")[0])
         if itemsize < BODY_OFFSET or int(offsets.max()) + itemsize > len(u8) or offsets.min() < 0:
             return None
-    layout = layout_from_sample(registry, name, u8[first + BODY_OFFSET : first + itemsize])
-    if layout is None:
+    found = _record_layout(registry, name, u8[first + BODY_OFFSET : first + itemsize], itemsize)
+    if found is None:
         return None
-    dtype = record_dtype(layout, itemsize)
+    layout, dtype = found
     if offsets is None:
         recs = u8.view(dtype)
         rec_offsets = np.arange(0, len(u8), itemsize, dtype=np.int64)
