@@ -82,22 +82,48 @@ def basis_integral(theta0: float, omega: float, tau: float, order: int, kind: in
     return -(np.cos(a1) - np.cos(a0)) / w
 
 
-@_jit
-def rows_work(order_of: np.ndarray) -> np.ndarray:
-    """Scratch of :func:`averaged_rows` and :func:`compact_rows` for a design's orders.
+#: Rows of plane 7 of :func:`rows_work`'s array (its ``[7, 1, :]`` entries).
+_W_KMAX, _W_ONE, _W_TBAR = 0, 1, 2
 
-    Planes 0-5 are :func:`averaged_rows`' sums, plane 6 the offset of
-    :func:`compact_rows`; plane 7 (not scratch) marks the drum orders some state has:
-    ``work[7, 0, k]`` is 1 for those, 0 for the orders the angle-addition recurrence
-    only passes through (the odd ones of an even-order design).
+
+@_jit
+def rows_work(force_of: np.ndarray, order_of: np.ndarray, kind_of: np.ndarray,
+              drum_of: np.ndarray) -> np.ndarray:
+    """Scratch of :func:`averaged_rows` and :func:`compact_rows` for a design's layout.
+
+    Shape ``(9, 2, W)`` with ``W = max(kmax + 1, n_f, 3)``. Planes 0-5 (orders ``k <=
+    kmax``) are :func:`averaged_rows`' sums, ``[6, 0, 0]`` the offset of
+    :func:`compact_rows`. The rest is set here and not scratch: ``[7, 0, k]`` is 1 at
+    the drum orders some state has, 0 at those the angle-addition recurrence only
+    passes through (the odd ones of an even-order design); ``[7, 1, :3]`` holds
+    ``kmax``, 1.0 and (written by each call) the mean offset; ``[8, 0, s]`` and ``[8,
+    1, s]`` are the flat indices into this array of state ``s``'s basis and integral
+    (plane 2-5 entries of its drum and order, or the 1.0 and the mean offset of a step
+    state), so the states are filled by two gathers, without branches.
     """
+    n_f = order_of.shape[0]
     kmax = 0
-    for s in range(order_of.shape[0]):
+    for s in range(n_f):
         kmax = max(kmax, order_of[s])
-    work = np.empty((8, 2, kmax + 1))
-    work[7].fill(0.0)
-    for s in range(order_of.shape[0]):
+    width = max(kmax + 1, n_f, 3)
+    work = np.zeros((9, 2, width))
+    for s in range(n_f):
         work[7, 0, order_of[s]] = 1.0
+    work[7, 1, _W_KMAX] = kmax
+    work[7, 1, _W_ONE] = 1.0
+    one = (7 * 2 + 1) * width + _W_ONE
+    tbar = (7 * 2 + 1) * width + _W_TBAR
+    for s in range(n_f):
+        d = drum_of[force_of[s]]
+        k = order_of[s]
+        if kind_of[s] == 0:
+            work[8, 0, s], work[8, 1, s] = one, tbar
+        elif kind_of[s] == 1:
+            work[8, 0, s] = (2 * 2 + d) * width + k
+            work[8, 1, s] = (4 * 2 + d) * width + k
+        else:
+            work[8, 0, s] = (3 * 2 + d) * width + k
+            work[8, 1, s] = (5 * 2 + d) * width + k
     return work
 
 
@@ -134,7 +160,7 @@ def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: i
     # apart from the closed forms below (indexed in place: a view costs an atomic
     # reference count). Planes 2-5 are summed only at the orders some state has
     # (work[7, 0, k], :func:`rows_work`): the recurrence passes through the others.
-    kmax = work.shape[2] - 1
+    kmax = int(work[7, 1, _W_KMAX])
     for q in range(2, 6):
         for d in range(2):
             for k in range(kmax + 1):
@@ -171,19 +197,12 @@ def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: i
             if work[7, 0, k] != 0.0:
                 for q in range(2, 6):
                     work[q, d, k] /= n_s
+    # the states: step states 1 and tbar, harmonics their drum's and order's sums
+    work[7, 1, _W_TBAR] = tbar
+    flat = work.ravel()
     for s in range(force_of.shape[0]):
-        d = drum_of[force_of[s]]
-        k = order_of[s]
-        kind = kind_of[s]
-        if kind == 0:
-            hbar[s] = 1.0
-            jbar[s] = tbar
-        elif kind == 1:
-            hbar[s] = work[2, d, k]
-            jbar[s] = work[4, d, k]
-        else:
-            hbar[s] = work[3, d, k]
-            jbar[s] = work[5, d, k]
+        hbar[s] = flat[int(work[8, 0, s])]
+        jbar[s] = flat[int(work[8, 1, s])]
     return tbar
 
 
@@ -378,7 +397,8 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
     discretise(x_p, x_f, A, B, f0, theta, omega, dt, force_of, order_of, kind_of, drum_of,
                q_f, Qc_p, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf, np.empty(n_f),
                np.empty((N_P, N_P)), np.empty((N_P, n_f)), np.empty((N_P, n_f)),
-               np.empty((N_P, max(n_f, 8))), rows_work(order_of))
+               np.empty((N_P, max(n_f, 8))),
+               rows_work(force_of, order_of, kind_of, drum_of))
     return x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf
 
 
@@ -735,7 +755,7 @@ def run_filter(
     hk = np.empty(n_f)              # the forces' output basis at the step time
     hbar = np.empty(n_f)
     jbar = np.empty(n_f)
-    work = rows_work(order_of)
+    work = rows_work(force_of, order_of, kind_of, drum_of)
     vec = np.empty((3, 8))
     prods = np.empty((6, 8, 8))
     x_p = np.empty(N_P)
@@ -1005,6 +1025,9 @@ def run_backward(
         force_start[force_of[s] + 1] = s + 1
     lam_t = np.empty(n)
     u = np.empty(MAX_ROWS)
+    Wl = np.empty(MAX_ROWS)
+    M_flat = np.empty(MAX_ROWS * MAX_ROWS)     # M (m, m), contiguous for BLAS
+    hPl = np.empty(8)
     VT = np.empty((MAX_ROWS, n))
     YT = np.empty((MAX_ROWS, n))
     X = np.empty((n, n))
@@ -1018,7 +1041,7 @@ def run_backward(
             WT = st_W[j][:m]          # C-contiguous views: BLAS without copies
             Hw = st_Hw[j][:m]
             # lam~ = lam + H_w^T (e - W^T lam)
-            Wl = np.dot(WT, lam)
+            np.dot(WT, lam, Wl[:m])
             for t in range(m):
                 u[t] = st_e[j, t] - Wl[t]
             for t in range(m):
@@ -1028,7 +1051,8 @@ def run_backward(
             # Y = V - H_w^T M / 2: expands to Lam - V H_w - H_w^T V^T + H_w^T M H_w, the
             # quadratic form above; two n^2 m products instead of three
             np.dot(WT, Lam, VT[:m])                  # V^T (Lam symmetric)
-            M = np.dot(WT, VT[:m].T)                 # (m, m)
+            M = M_flat[: m * m].reshape((m, m))
+            np.dot(WT, VT[:m].T, M)
             for r in range(m):
                 M[r, r] += 1.0
             np.dot(M, Hw, YT[:m])
@@ -1046,7 +1070,7 @@ def run_backward(
         hP = st_hP[j]
         hf = st_hf[j]
         np.dot(hP, Lam, hPL)
-        hPl = np.dot(hP, lam_t)
+        np.dot(hP, lam_t, hPl)
         for jf_ in range(8):
             y = hPl[jf_]
             var = 0.0

@@ -147,11 +147,10 @@ class Engine:
     def _Qc_p(self, theta_p: np.ndarray, s_f: float) -> np.ndarray:
         from model import plant
 
-        _, _, G = plant.state_jacobians(np.zeros(N_STATE), theta_p, self.pv, s_f, False)
+        _, B, G = plant.state_jacobians(np.zeros(N_STATE), theta_p, self.pv, s_f, False)
         Q = (G * self.u_density) @ G.T
         Q += np.eye(N_STATE) * self.noise.plant_accel_density ** 2
         # ... which also drives the velocities: white over its correlation time
-        _, B, _ = plant.state_jacobians(np.zeros(N_STATE), theta_p, self.pv, s_f, False)
         Q += (B * (self.f_var * self.noise.residual_time)) @ B.T
         return Q
 

@@ -40,7 +40,7 @@ class FilterpyEngine(Engine):
         jf = np.empty(n_f)
         hbar = np.empty(n_f)
         jbar = np.empty(n_f)
-        work = K.rows_work(self.order_of)
+        work = K.rows_work(self.force_of, self.order_of, self.kind_of, self.drum_of)
         vec = np.empty((3, 8))
         prods = np.empty((6, 8, 8))
         for prob in chunks:

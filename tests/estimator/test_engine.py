@@ -214,7 +214,8 @@ def test_averaged_rows_are_the_mean_of_the_samples_rows() -> None:
         hbar = np.empty(force_of.size)
         jbar = np.empty(force_of.size)
         tbar = K.averaged_rows(theta, omega, taus, taus.size, force_of, order_of, kind_of,
-                               drum_of, hbar, jbar, K.rows_work(order_of))
+                               drum_of, hbar, jbar,
+                               K.rows_work(force_of, order_of, kind_of, drum_of))
         assert tbar == pytest.approx(taus.mean(), rel=1e-12, abs=1e-15)
         for s in range(force_of.size):
             d = drum_of[force_of[s]]
