@@ -82,13 +82,49 @@ def basis_integral(theta0: float, omega: float, tau: float, order: int, kind: in
     return -(np.cos(a1) - np.cos(a0)) / w
 
 
+#: Rows of plane 7 of :func:`rows_work`'s array (its ``[7, 1, :]`` entries).
+_W_KMAX, _W_ONE, _W_TBAR = 0, 1, 2
+
+
 @_jit
-def rows_work(order_of: np.ndarray) -> np.ndarray:
-    """Scratch of :func:`averaged_rows` and :func:`compact_rows` for a design's orders."""
+def rows_work(force_of: np.ndarray, order_of: np.ndarray, kind_of: np.ndarray,
+              drum_of: np.ndarray) -> np.ndarray:
+    """Scratch of :func:`averaged_rows` and :func:`compact_rows` for a design's layout.
+
+    Shape ``(9, 2, W)`` with ``W = max(kmax + 1, n_f, 3)``. Planes 0-5 (orders ``k <=
+    kmax``) are :func:`averaged_rows`' sums, ``[6, 0, 0]`` the offset of
+    :func:`compact_rows`. The rest is set here and not scratch: ``[7, 0, k]`` is 1 at
+    the drum orders some state has, 0 at those the angle-addition recurrence only
+    passes through (the odd ones of an even-order design); ``[7, 1, :3]`` holds
+    ``kmax``, 1.0 and (written by each call) the mean offset; ``[8, 0, s]`` and ``[8,
+    1, s]`` are the flat indices into this array of state ``s``'s basis and integral
+    (plane 2-5 entries of its drum and order, or the 1.0 and the mean offset of a step
+    state), so the states are filled by two gathers, without branches.
+    """
+    n_f = order_of.shape[0]
     kmax = 0
-    for s in range(order_of.shape[0]):
+    for s in range(n_f):
         kmax = max(kmax, order_of[s])
-    return np.empty((7, 2, kmax + 1))
+    width = max(kmax + 1, n_f, 3)
+    work = np.zeros((9, 2, width))
+    for s in range(n_f):
+        work[7, 0, order_of[s]] = 1.0
+    work[7, 1, _W_KMAX] = kmax
+    work[7, 1, _W_ONE] = 1.0
+    one = (7 * 2 + 1) * width + _W_ONE
+    tbar = (7 * 2 + 1) * width + _W_TBAR
+    for s in range(n_f):
+        d = drum_of[force_of[s]]
+        k = order_of[s]
+        if kind_of[s] == 0:
+            work[8, 0, s], work[8, 1, s] = one, tbar
+        elif kind_of[s] == 1:
+            work[8, 0, s] = (2 * 2 + d) * width + k
+            work[8, 1, s] = (4 * 2 + d) * width + k
+        else:
+            work[8, 0, s] = (3 * 2 + d) * width + k
+            work[8, 1, s] = (5 * 2 + d) * width + k
+    return work
 
 
 @_jit
@@ -122,8 +158,9 @@ def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: i
     # planes of work: 0, 1 cos(k theta), sin(k theta) at the step time; 2, 3 the mean
     # cos(k theta(tau_i)), sin; 4, 5 the mean of their integrals, small-angle cases summed
     # apart from the closed forms below (indexed in place: a view costs an atomic
-    # reference count)
-    kmax = work.shape[2] - 1
+    # reference count). Planes 2-5 are summed only at the orders some state has
+    # (work[7, 0, k], :func:`rows_work`): the recurrence passes through the others.
+    kmax = int(work[7, 1, _W_KMAX])
     for q in range(2, 6):
         for d in range(2):
             for k in range(kmax + 1):
@@ -145,6 +182,8 @@ def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: i
             c1, s1 = 1.0, 0.0
             for k in range(1, kmax + 1):
                 c1, s1 = c1 * ca1 - s1 * sa1, s1 * ca1 + c1 * sa1
+                if work[7, 0, k] == 0.0:
+                    continue
                 work[2, d, k] += c1
                 work[3, d, k] += s1
                 w = k * omega[d]
@@ -155,22 +194,36 @@ def averaged_rows(theta: np.ndarray, omega: np.ndarray, taus: np.ndarray, n_s: i
                     work[4, d, k] += (s1 - work[1, d, k]) / w
                     work[5, d, k] += -(c1 - work[0, d, k]) / w
         for k in range(1, kmax + 1):
-            for q in range(2, 6):
-                work[q, d, k] /= n_s
+            if work[7, 0, k] != 0.0:
+                for q in range(2, 6):
+                    work[q, d, k] /= n_s
+    # the states: step states 1 and tbar, harmonics their drum's and order's sums
+    work[7, 1, _W_TBAR] = tbar
+    flat = work.ravel()
     for s in range(force_of.shape[0]):
-        d = drum_of[force_of[s]]
-        k = order_of[s]
-        kind = kind_of[s]
-        if kind == 0:
-            hbar[s] = 1.0
-            jbar[s] = tbar
-        elif kind == 1:
-            hbar[s] = work[2, d, k]
-            jbar[s] = work[4, d, k]
-        else:
-            hbar[s] = work[3, d, k]
-            jbar[s] = work[5, d, k]
+        hbar[s] = flat[int(work[8, 0, s])]
+        jbar[s] = flat[int(work[8, 1, s])]
     return tbar
+
+
+@_jit
+def add_by_force(h: np.ndarray, x: np.ndarray, force_of: np.ndarray, y: np.ndarray) -> None:
+    """``y[force_of[s]] += h[s] * x[s]`` over the states ``s``, in state order.
+
+    A design's states come grouped by force (:meth:`model.shaping.ShapingDesign.layout`),
+    so each force's terms are summed in a local variable and added to ``y`` once: the
+    same sum, term by term, as adding each into ``y`` (which waits for the previous
+    store on every term).
+    """
+    n_s = force_of.shape[0]
+    s = 0
+    while s < n_s:
+        j = force_of[s]
+        acc = 0.0
+        while s < n_s and force_of[s] == j:
+            acc += h[s] * x[s]
+            s += 1
+        y[j] += acc
 
 
 @_jit
@@ -344,7 +397,8 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
     discretise(x_p, x_f, A, B, f0, theta, omega, dt, force_of, order_of, kind_of, drum_of,
                q_f, Qc_p, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf, np.empty(n_f),
                np.empty((N_P, N_P)), np.empty((N_P, n_f)), np.empty((N_P, n_f)),
-               np.empty((N_P, max(n_f, 8))), rows_work(order_of))
+               np.empty((N_P, max(n_f, 8))),
+               rows_work(force_of, order_of, kind_of, drum_of))
     return x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf
 
 
@@ -486,19 +540,18 @@ def solve_lower_vec(L: np.ndarray, v: np.ndarray, a: int, b: int, out: np.ndarra
 def downdate(P: np.ndarray, WT: np.ndarray, m: int, G: np.ndarray) -> None:
     r""":math:`P \leftarrow P - W W^T` for ``WT`` :math:`= W^T` (m, n), in place.
 
-    :math:`W W^T` by one BLAS product into the scratch ``G`` (n, n), its lower triangle
-    subtracted row by row and mirrored: ``P`` stays exactly symmetric. (OpenBLAS
-    returns :math:`W W^T` exactly symmetric; subtracting its symmetric part instead
-    would read it by columns too, which cost as much as the product.)
+    :math:`W W^T` by one BLAS product into the scratch ``G`` (n, n), subtracted whole,
+    row by row. OpenBLAS returns :math:`W^T W` exactly symmetric (each entry one sum
+    over the ``m`` rows in the same order; ``tests/estimator/test_kernels.py`` checks
+    it), so ``P`` stays exactly symmetric. Reading or writing by columns (to mirror a
+    triangle, or to subtract the symmetric part) costs more than the product at these
+    sizes: ~8 us at n = 99, on top of the product's 8 us and the 3 us subtraction.
     """
     n = P.shape[0]
     np.dot(WT[:m].T, WT[:m], G)
     for r in range(n):
-        for c in range(r + 1):
+        for c in range(n):
             P[r, c] -= G[r, c]
-    for r in range(1, n):
-        for c in range(r):
-            P[c, r] = P[r, c]
 
 
 #: Planes of the products array of :func:`measurement_maps`.
@@ -563,13 +616,15 @@ def measurement_rows(x_p: np.ndarray, x_f: np.ndarray, u_k: np.ndarray, u_rate: 
                          hbar, jbar, work)
     # vec[0]: force-free accelerations at the inputs at the samples' mean time (linear
     # in u), f0(u_k) + tbar G u_rate; vec[1]: the forces y_bar; vec[2]: B y_bar
+    # (sums in local variables: a sum kept in an array entry waits for its own store
+    # on every term)
     vec.fill(0.0)
     for i in range(N_P):
-        vec[0, i] = f0_k[i]
+        acc = f0_k[i]
         for c in range(6):
-            vec[0, i] += tbar * G[i, c] * u_rate[c]
-    for s in range(n_f):
-        vec[1, force_of[s]] += hbar[s] * x_f[s]
+            acc += tbar * G[i, c] * u_rate[c]
+        vec[0, i] = acc
+    add_by_force(hbar, x_f, force_of, vec[1])
     for t in range(8):
         a = vec[1, t]
         if a != 0.0:
@@ -700,7 +755,7 @@ def run_filter(
     hk = np.empty(n_f)              # the forces' output basis at the step time
     hbar = np.empty(n_f)
     jbar = np.empty(n_f)
-    work = rows_work(order_of)
+    work = rows_work(force_of, order_of, kind_of, drum_of)
     vec = np.empty((3, 8))
     prods = np.empty((6, 8, 8))
     x_p = np.empty(N_P)
@@ -915,7 +970,8 @@ def run_filter(
         for jf_ in range(8):
             out_y[k, jf_] = 0.0
         for s in range(n_f):
-            out_y[k, force_of[s]] += hk[s] * (xs[N_P + s] * d[N_P + s])
+            x_f[s] = xs[N_P + s] * d[N_P + s]
+        add_by_force(hk, x_f, force_of, out_y[k])
         for jf_ in range(8):
             acc = 0.0
             a = force_start[jf_]
@@ -969,6 +1025,9 @@ def run_backward(
         force_start[force_of[s] + 1] = s + 1
     lam_t = np.empty(n)
     u = np.empty(MAX_ROWS)
+    Wl = np.empty(MAX_ROWS)
+    M_flat = np.empty(MAX_ROWS * MAX_ROWS)     # M (m, m), contiguous for BLAS
+    hPl = np.empty(8)
     VT = np.empty((MAX_ROWS, n))
     YT = np.empty((MAX_ROWS, n))
     X = np.empty((n, n))
@@ -982,7 +1041,7 @@ def run_backward(
             WT = st_W[j][:m]          # C-contiguous views: BLAS without copies
             Hw = st_Hw[j][:m]
             # lam~ = lam + H_w^T (e - W^T lam)
-            Wl = np.dot(WT, lam)
+            np.dot(WT, lam, Wl[:m])
             for t in range(m):
                 u[t] = st_e[j, t] - Wl[t]
             for t in range(m):
@@ -992,7 +1051,8 @@ def run_backward(
             # Y = V - H_w^T M / 2: expands to Lam - V H_w - H_w^T V^T + H_w^T M H_w, the
             # quadratic form above; two n^2 m products instead of three
             np.dot(WT, Lam, VT[:m])                  # V^T (Lam symmetric)
-            M = np.dot(WT, VT[:m].T)                 # (m, m)
+            M = M_flat[: m * m].reshape((m, m))
+            np.dot(WT, VT[:m].T, M)
             for r in range(m):
                 M[r, r] += 1.0
             np.dot(M, Hw, YT[:m])
@@ -1010,7 +1070,7 @@ def run_backward(
         hP = st_hP[j]
         hf = st_hf[j]
         np.dot(hP, Lam, hPL)
-        hPl = np.dot(hP, lam_t)
+        np.dot(hP, lam_t, hPl)
         for jf_ in range(8):
             y = hPl[jf_]
             var = 0.0
