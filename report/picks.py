@@ -628,8 +628,8 @@ def _late_sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.floa
                          lost, n_tests, st)
     for stp in s_steps:
         found_here = _step_events(stp, xs3, var3, kappa, at, drum, picks, lost, n_tests, st)
-        for pf in found_here:
-            _line_by_engagement(pf, stp, xs, e[use], picks, lost, var_s)
+        if len(found_here) == 1:        # (a pair's step has no one pick's shape)
+            _line_by_engagement(found_here[0], stp, xs, e[use], picks, lost, var_s)
         events += found_here
     tail_at = slice(max(s_steps[-1].onset + 1, xs.shape[0] - st.refine_revs), xs.shape[0])
     n_tail = xs[tail_at].size
