@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import chi2
 
+from model.lacing import pick_orders
 from model.params import ShearerParams
 from model.plant import FORCE_NAMES, N_STATE
 from model.shaping import FORCE_DRUM, ShapingDesign
@@ -66,7 +67,8 @@ class Engine:
                  gating: bool = True, exclude: Sequence[str] = (),
                  store_budget: int = STORE_BUDGET) -> None:
         self.params = params
-        self.design = design
+        #: the design with the pick lines of :attr:`EkfNoise.pick_lines` added
+        self.design = design = with_pick_lines(design, noise, params)
         self.noise = noise
         self.grid = grid
         self.segment = segment
@@ -86,6 +88,9 @@ class Engine:
             2.0 * noise.harmonic_rolloff)
         self.q_f = np.where(self.kind_of == 0, step[self.force_of],
                             harm[self.force_of] * rolloff)
+        picks = np.isin(self.order_of, pick_orders(params.drum)) & (self.kind_of > 0)
+        picks &= np.array(noise.pick_lines)[self.force_of]
+        self.q_f = np.where(picks, noise.pick_density ** 2, self.q_f)
         # Plant process noise: the known inputs are measured with noise (0.5-1 % of full
         # scale, sampled at their rate), which enters as process noise through G; plus a
         # small density for the paper model's omissions.
@@ -284,6 +289,18 @@ class Engine:
                 yield filt, smoothed
             self.gated_count[:] = gated_forward
             self.gate_run[:] = gate_run_forward
+
+
+def with_pick_lines(design: ShapingDesign, noise: EkfNoise,
+                    params: ShearerParams) -> ShapingDesign:
+    """``design`` with the drum's pick orders (:func:`model.lacing.pick_orders`) added to
+    the forces of :attr:`EkfNoise.pick_lines`, where it does not hold them already."""
+    if not any(noise.pick_lines):
+        return design
+    extra = pick_orders(params.drum)
+    orders = tuple(o + tuple(k for k in extra if k not in o) if on else o
+                   for o, on in zip(design.orders, noise.pick_lines, strict=True))
+    return ShapingDesign(design.name, orders)
 
 
 def _empty_store(n: int, n_f: int, length: int = 1) -> dict[str, np.ndarray]:

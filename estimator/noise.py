@@ -5,19 +5,28 @@ Tuning seeds (`plain-coal`): 1, then 1, 4, 5 and 6 for the harmonic-7 designs. T
 evaluation seeds (2, 3, 11, 12, 13 in ``tests/estimator/test_table2.py``) were never
 tuned on.
 
-What no tuning reaches, on the harmonic-7 designs' worst force, the trailing (left)
+What no tuning reached, on the harmonic-7 designs' worst force, the trailing (left)
 drum's F_yl (measured on seeds 1-6 and 11-13):
 
 - its content beyond drum order 15, 0.45-1.09 % of its mean
   (``benchmarks/order_floor.py``), mostly the vane picks' passing orders 34 and 36 and
   the ring picks' order 16: the trailing drum's picks enter the coal at the bench with
-  nearly their full chip. No state of these designs is near those orders, so it is a
-  floor under their RMSE;
+  nearly their full chip. No state of these designs is near those orders. The arm
+  accelerometers see it (their band above 11.5 Hz is 99 % coherent with F_yl's there;
+  the paper's accelerometer model matches them to 0.01 m/s^2 at 20-30 Hz against F_yl's
+  0.07), but only as :math:`F_{yl}` against the cylinder moment, whose transducer
+  noise (white to 50 Hz) is larger there than F_yl's lines. The residual now holds
+  those lines as drum-locked states (``pick_lines``, :func:`model.lacing.pick_orders`):
+  random walks that average the transducer's noise over many revolutions. Smoother
+  worst on seeds 1, 4, 5, 6: 0.95 1.04 1.40 1.24 % -> 0.88 0.89 0.96 0.98 %.
 - the rest, 230-250 N RMS before the retune on every seed (about F_yr's, in newtons),
   is set mostly by the cylinder moment transducer: with its noise 100 times lower
   (seed 5, a diagnostic simulation) F_yl falls from 1.46 % to 1.17 %, and with the
-  drive torque's also lower to 1.09 %, the floor. F_yl's mean is small (21-29 kN
-  against F_yr's 39-48 kN), which makes both large in percent.
+  drive torque's also lower to 1.09 %, the floor. F_yl's mean is small (19-32 kN
+  against F_yr's 39-48 kN), which makes both large in percent. That share is below
+  5 Hz (with the transducer's noise at 20 N m the error there falls 0.89 -> 0.57 %,
+  above 10 Hz not at all), where the true moment has its content (7.7 kN m at
+  0.5-2 Hz, 5.6 at 2-5 Hz): no model of the moment's smoothness removes it.
 
 The arm angle sensor does not lower that transducer's share at its specified noise
 (1.745e-4 rad a sample): as a spring the cylinder's moment follows from the angle to
@@ -27,6 +36,21 @@ walking lock angle, tried on branch acc2 and reverted) it made the tuning seeds'
 smoother RMSE 1.9-2.2 % instead of 0.95-1.41 %, and at best (any lock density) it equals
 the transducer alone. The best any fusion could give, inverse-variance weighting to
 1.85 kN m a sample, was simulated on seed 5: F_yl 1.40 -> 1.38 %.
+
+Tried before the pick lines and not kept (helper acc3, not committed; seed 5, smoother
+F_yl, 1.40 % before):
+
+- a broadband residual state per force instead of (or beside) ``force_residual``: a
+  first-order Gauss-Markov sequence on the step grid (correlation 5-40 ms, sd 150-1125
+  N, on F_yl or all forces): 1.36-2.3 %; the best, a negative step-to-step correlation
+  (-0.6 to -0.8: the 50 Hz grid's image of orders 34 and 36), 1.36 % on seed 5 but
+  0.97 (was 0.95) on seed 1 and no gain on fresh seeds. With the transducer's noise at
+  20 N m the same state gave 1.22 -> 1.03 %: the noise, not the state, was the limit;
+- the cylinder moments as integrated random walks (moment and rate states, the
+  transducer as their measurement, the moment's rate ramping within a step), rate
+  densities 3e5-1e8 N m/s/sqrt(s): 1.43-1.9 % (1e8 diverges); with the residual state
+  1.32-1.38 % on seed 5 but 1.27-1.31 (was 1.24) on seed 6. A walk smooth enough to
+  drop the transducer's noise above 10 Hz lags the moment's 2-5 Hz content.
 """
 
 from __future__ import annotations
@@ -63,6 +87,13 @@ class EkfNoise:
         strains and accelerometers directly (extra measurement noise) and the velocities
         through the dynamics (process noise, white over ``residual_time``).
     residual_time : correlation time of that broadband part [s].
+    pick_lines : per force, whether its residual holds the drum's pick lines: Fourier
+        coefficients at the orders where the picks pass one by one
+        (:func:`model.lacing.pick_orders`: 16, 34 and 36 for the built-in drum), phase-
+        locked to its drum like the design's harmonics. A model of the residual, common
+        to every design (the designs' internal models, steps and lacing harmonics, stay
+        as they are), for the forces whose chips start full at each pick.
+    pick_density : random-walk density of each pick line's coefficients [N/sqrt(s)].
     gate_probability : a channel group's update is rejected when its NIS exceeds the
         chi-square quantile of this tail probability ...
     max_gated : ... unless it was rejected in each of the last ``max_gated`` steps: a
@@ -75,6 +106,8 @@ class EkfNoise:
     force_residual: tuple[float, ...] = (4e3, 4e3, 1.5e3, 1.5e3, 1.5e3, 1.5e3, 1.5e3, 1.5e3)
     plant_accel_density: float = 1e-3
     residual_time: float = 0.005
+    pick_lines: tuple[bool, ...] = (False,) * 8
+    pick_density: float = 10.0
     gate_probability: float = 1e-9
     max_gated: int = 5
 
@@ -85,6 +118,10 @@ class EkfNoise:
                 raise ValueError(f"EkfNoise.{name} needs {len(FORCE_NAMES)} positive values")
         if len(self.force_residual) != len(FORCE_NAMES) or min(self.force_residual) < 0:
             raise ValueError(f"EkfNoise.force_residual needs {len(FORCE_NAMES)} values >= 0")
+        if len(self.pick_lines) != len(FORCE_NAMES):
+            raise ValueError(f"EkfNoise.pick_lines needs {len(FORCE_NAMES)} values")
+        if not (self.pick_density > 0 and math.isfinite(self.pick_density)):
+            raise ValueError("EkfNoise.pick_density must be positive")
         if not (0.0 <= self.harmonic_rolloff <= 4.0):
             raise ValueError("EkfNoise.harmonic_rolloff must lie in [0, 4]")
         if self.max_gated < 0:
@@ -98,6 +135,15 @@ DEFAULT_TUNING = EkfNoise(
     harmonic_density=(1.0e3, 1.0e3, 5.0e2, 5.0e2, 5.0e2, 5.0e2, 5.0e2, 5.0e2),
 )
 
+#: The forces whose residual holds the drum's pick lines in the Table 2 designs: both
+#: drums' vertical forces F_yl, F_yr (the trailing drum's carries them, and which drum
+#: trails depends on the cutting direction). Chosen on the tuning seeds 1, 4, 5 and 6
+#: (harmonic7, smoother worst): none 0.95 1.04 1.40 1.24 %; F_yl 0.88 0.89 0.96 0.98 %;
+#: F_yl, F_yr the same (F_yr 0.55 -> 0.48 % on seed 1); F_yl, F_xl, T_cl or all six
+#: cutting loads the same worst (T_cl 0.91 -> 0.65 % on seed 5) for 12-30 more states.
+#: ``pick_density`` 3-30 N/sqrt(s): 0.96-0.99 % on seed 6, flat.
+PICK_LINES = (False,) * 4 + (True, True) + (False,) * 2
+
 #: Per design, tuned once with ``benchmarks/tune_noise.py`` on `plain-coal` seed 1 (the
 #: harmonic-7 designs' cutting loads then on seeds 1, 4, 5 and 6; never on an evaluation
 #: seed). A design whose internal model misses part of the forces needs
@@ -105,11 +151,13 @@ DEFAULT_TUNING = EkfNoise(
 #: drum harmonics.
 TUNING: dict[str, EkfNoise] = {
     # the steps alone must follow the drum harmonics (40 % ripple at 9.3 rad/s and up)
-    "step": EkfNoise(step_density=(1e5,) * 8, harmonic_density=(1e2,) * 8),
+    "step": EkfNoise(step_density=(1e5,) * 8, harmonic_density=(1e2,) * 8,
+                     pick_lines=PICK_LINES),
     # seed 1, grid steps 1e4-1e5 x sine 1e3-1e4 x residual x0.5-1: 1e4 x 1e4 gives the
     # smoother's worst 1.91 % (3e4 x 3e3: 2.40 %) with the smoother below the filter by at
     # least 0.09 % on every force (3e4 x 3e3: 0.003 %)
-    "offset-sine": EkfNoise(step_density=(1e4,) * 8, harmonic_density=(1e4,) * 8),
+    "offset-sine": EkfNoise(step_density=(1e4,) * 8, harmonic_density=(1e4,) * 8,
+                            pick_lines=PICK_LINES),
     # plain-coal seed 1, smoother worst / mean RMSE (benchmarks/tune_noise.py):
     # - steps of the cutting loads 5e2-1e5 x harmonics 1e1-3e3: 1.13 / 0.67 % at
     #   2e3 x 1e2 (the earlier 1e4 x 1e2: 1.70 / 0.96 %). Faster steps chase the
@@ -128,14 +176,15 @@ TUNING: dict[str, EkfNoise] = {
     "harmonic7": EkfNoise(step_density=(1e4, 1e4) + (1.4e3,) * 6,
                           harmonic_density=(2e2,) * 8, harmonic_rolloff=1.5,
                           force_residual=(2e3, 2e3) + (1.125e3,) * 6, residual_time=0.02,
-                          plant_accel_density=3e-3),
+                          plant_accel_density=3e-3, pick_lines=PICK_LINES),
     # step-only normal forces must follow the skids' share of the drum ripple (normal
     # steps 3e4-3e5 all give worst 1.13 %, mean 0.77-0.78 % with cutting steps 2e3 and
     # the earlier residual and harmonics)
     "harmonic7-step-normal": EkfNoise(step_density=(1e5, 1e5) + (1.4e3,) * 6,
                                       harmonic_density=(2e2,) * 8, harmonic_rolloff=1.5,
                                       force_residual=(2e3, 2e3) + (1.125e3,) * 6,
-                                      residual_time=0.02, plant_accel_density=3e-3),
+                                      residual_time=0.02, plant_accel_density=3e-3,
+                                      pick_lines=PICK_LINES),
     "harmonic7-odd": EkfNoise(step_density=(1e5, 1e5) + (1e4,) * 6,
                               harmonic_density=(1e2,) * 8),
 }

@@ -20,7 +20,7 @@ import numpy as np
 
 from model.params import DrumParams
 
-__all__ = ["Lacing", "build_lacing"]
+__all__ = ["Lacing", "build_lacing", "pick_orders"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,3 +70,25 @@ def build_lacing(drum: DrumParams) -> Lacing:
         line_width_m=np.array(widths),
         line_start_m=np.array(starts),
     )
+
+
+def pick_orders(drum: DrumParams) -> tuple[int, ...]:
+    r"""The drum orders at which a drum's picks pass, one by one (even orders only: the
+    lacing repeats every half turn).
+
+    - the end ring's ``2 ring_lines`` picks, spread evenly round it: order
+      :math:`2 n_{ring}`;
+    - the vanes' picks, one line every :math:`w / n_{vane}` of drum angle along each
+      vane's wrap :math:`w`: a local rate of :math:`2\pi n_{vane} / w` picks a turn
+      (35.2 for the built-in drum), which a pattern repeating every half turn puts on
+      the even orders either side of it (34 and 36).
+
+    A force whose chips start full at each pick (the trailing drum's, at the leading
+    drum's bench) carries these lines (``benchmarks/order_floor.py``).
+    """
+    rate = 2.0 * math.pi * drum.vane_lines / drum.vane_wrap if drum.vane_wrap > 0 else 0.0
+    below = 2 * math.floor(rate / 2.0)
+    orders = {2 * drum.ring_lines} if drum.ring_lines > 0 else set()
+    if rate > 0:
+        orders |= {below, below + 2} - {0}
+    return tuple(sorted(orders))

@@ -14,7 +14,7 @@ from estimator.problem import Grid, build_problem
 from estimator.reference import FilterpyEngine
 from model.params import ShearerParams
 from model.plant import N_STATE
-from model.shaping import DESIGNS
+from model.shaping import DESIGNS, EVEN7
 from tests.conftest import assert_close
 from tests.estimator.synthetic import T0_NS, generate
 
@@ -54,6 +54,32 @@ def test_engine_matches_filterpy_step_for_step(params: ShearerParams, synthetic)
     assert_close(a.forces / scale, b.forces / scale, rtol=0, atol=1e-9)
     assert_close(a.sigma, b.sigma, rtol=1e-9)
     assert_close(ours.Pff, ref.Pff, rtol=0, atol=1e-9 * np.abs(ref.Pff).max())
+    assert_close(ours.xs, ref.xs, rtol=0, atol=1e-9 * np.abs(ref.xs).max())
+
+
+def test_pick_lines_are_shaping_states_of_their_forces(params: ShearerParams,
+                                                      synthetic) -> None:  # type: ignore[no-untyped-def]
+    """EkfNoise.pick_lines adds the drum's pick orders (16, 34, 36) to the flagged forces
+    as ordinary Fourier states walking at pick_density; the engine still matches the
+    filterpy reference step for step (relative 1e-9)."""
+    span, _, grid = synthetic
+    short = Grid(grid.t0_ns, grid.dt, 60)
+    prob = build_problem(span, short, 0, 60, stiction_speed=params.skids.stiction_speed)
+    design = DESIGNS["harmonic7-step-normal"]
+    noise = dataclasses.replace(NOISE, pick_lines=(False,) * 4 + (True, True) + (False,) * 2,
+                                pick_density=7.0)
+    ours = Engine(params, design, noise, short, params.strain.as_array(), gating=False)
+    assert ours.n_f == design.n_states + 2 * 2 * 3
+    assert ours.design.orders[4] == (*EVEN7, 16, 34, 36)
+    assert ours.design.orders[2] == EVEN7
+    picks = np.isin(ours.order_of, (16, 34, 36))
+    assert set(ours.force_of[picks]) == {4, 5}
+    assert_close(ours.q_f[picks], 7.0 ** 2, rtol=1e-15)
+    ref = FilterpyEngine(params, design, noise, short, params.strain.as_array())
+    a = next(ours.filter(iter([prob])))
+    b = next(ref.filter(iter([prob])))
+    scale = np.abs(b.forces).max(axis=0)
+    assert_close(a.forces / scale, b.forces / scale, rtol=0, atol=1e-9)
     assert_close(ours.xs, ref.xs, rtol=0, atol=1e-9 * np.abs(ref.xs).max())
 
 

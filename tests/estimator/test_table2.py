@@ -16,12 +16,11 @@ What is asserted, with its tolerance:
 - the smoother below the filter for every force in every design that carries sinusoids
   (the step design's random walks follow the drum harmonics almost as fast as they are
   measured, so its smoother gains little: on seed 3 it loses 0.01-0.04 % on F_xr, F_yr);
-- the harmonic-7 designs' worst smoother RMSE within the issue's 1.25 % (measured 1.09,
-  1.20, 1.22, 1.19 % on seeds 2, 3, 11, 12, with the arm angle sensor at its
-  specified noise), except on seed 13: 1.35 % there, on F_yl,
-  the trailing drum's vertical force. 0.88 % of its mean lies beyond drum order 15
-  (`benchmarks/order_floor.py`: the vane picks' passing orders 34 and 36), which no
-  state of these designs holds, and its mean is the smallest of the seeds (21.5 kN).
+- the harmonic-7 designs' worst smoother RMSE within the issue's 1.25 % (measured 1.03,
+  0.98, 1.06, 0.84, 1.09 % on seeds 2, 3, 11, 12, 13, always F_yl, the trailing drum's
+  vertical force, once its residual held the drum's pick lines (estimator/noise.py,
+  ``pick_lines``); 1.09, 1.20, 1.22, 1.19, 1.35 % before, when 0.88 % of seed 13's
+  F_yl mean lay beyond drum order 15, at the picks' passing orders 16, 34 and 36).
 """
 
 from __future__ import annotations
@@ -69,7 +68,7 @@ def test_table2_plain_coal(tmp_path: Path, params: ShearerParams) -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed,bias_limit,worst_limit",
-                         [(3, 0.1, 1.25), (11, 0.1, 1.25), (12, 0.1, 1.25), (13, 0.12, 1.4)])
+                         [(3, 0.1, 1.25), (11, 0.1, 1.25), (12, 0.1, 1.25), (13, 0.12, 1.25)])
 def test_table2_other_seeds(tmp_path: Path, params: ShearerParams, seed: int,
                             bias_limit: float, worst_limit: float) -> None:
     _check(_table(tmp_path, seed, params), bias_limit=bias_limit, worst_limit=worst_limit)
