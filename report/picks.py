@@ -501,8 +501,7 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
     cuts = [(int(a), int(b)) for a, b in itertools.pairwise(np.concatenate(
         ([0], np.flatnonzero(np.diff(seg) != 0) + 1, [n_tot])))]
     kappas, seg_steps = _steps_and_wander(C, x, cuts, var, st)
-    level, level_var = 0.0 + 0.0j, 0.0
-    level3, level3_var = 0.0 + 0.0j, 0.0
+    prev = _Level()
     first = True
     for (a, b), kappa, steps in zip(cuts, kappas, seg_steps, strict=True):
         change_sd = st.role_change_sd
@@ -512,35 +511,56 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
             if zs3 is not None and not np.isfinite(zs3).all():
                 zs3 = None
             late = _late_sump_in(z[ks], zs3, engagement[ks], ks, picks, events, lost, var,
-                                 var3, kappa, drum, n_tests, level, level_var, level3,
-                                 level3_var, first, st)
+                                 var3, kappa, drum, n_tests, prev.head(st.role_change_sd,
+                                                                       first, st), st)
             if late is not None:
                 # The late sump-in is a segment of its own: its first level against the
                 # previous pass's last, its steps, and its last level is what the full
                 # web starts from (same role: only feed and engagement change).
-                s_events, level, level_var, level3, level3_var = late
+                s_events, prev = late
                 events += s_events
                 first = False
                 change_sd = st.sump_change_sd
-        head = _Head(level, level_var, level3, level3_var,
-                     (change_sd * abs(level)) ** 2 + st.healthy_sd ** 2 * first,
-                     (ROLE_CHANGE3_SD * abs(level3)) ** 2 + st.healthy_sd ** 2 * first)
+        head = prev.head(change_sd, first, st)
         events += head.events(x, x3, a, steps[0].onset if steps else b, idx, var, var3, kappa,
                               drum, picks, lost, n_tests, st)
         for stp in steps:
             events += _step_events(stp, x3, var3, kappa, idx, drum, picks, lost, n_tests, st)
         last = steps[-1].onset + 1 if steps else a
         tail_at = slice(max(last, b - st.refine_revs), b)
-        tail = x[tail_at]
-        if tail.size:
-            level = complex(tail.mean())
-            level_var = var * float(kappa(tail.size)) / tail.size
-            if x3 is not None:
-                level3 = complex(x3[tail_at].mean())
-                level3_var = var3 * float(kappa(tail.size)) / tail.size
+        if b > tail_at.start:
+            prev = prev.of_tail(x, x3, tail_at, var, var3, kappa)
             first = False
     events.sort(key=lambda e: e.onset_rev)
     return events, sigma
+
+
+@dataclass(frozen=True, slots=True)
+class _Level:
+    """The level a segment ended on at orders 1 and 3 (the mean of its tail), with the
+    variances of those means."""
+
+    z: complex = 0j
+    var: float = 0.0
+    z3: complex = 0j
+    var3: float = 0.0
+
+    def of_tail(self, x: ComplexArray, x3: ComplexArray | None, tail: slice, var: float,
+                var3: float, kappa: _Kappa, add: complex = 0j, add3: complex = 0j) -> _Level:
+        """The level of ``x[tail]`` (plus ``add``); order 3 kept when there is none."""
+        n = x[tail].size
+        if x3 is None:
+            return _Level(complex(x[tail].mean() + add), var * float(kappa(n)) / n,
+                          self.z3, self.var3)
+        return _Level(complex(x[tail].mean() + add), var * float(kappa(n)) / n,
+                      complex(x3[tail].mean() + add3), var3 * float(kappa(n)) / n)
+
+    def head(self, change_sd: float, first: bool, st: PickSettings) -> _Head:
+        """The next segment's start: this level, and what a change of role (of share
+        ``change_sd`` of the level) or, before any level, a healthy drum allows."""
+        return _Head(self.z, self.var, self.z3, self.var3,
+                     (change_sd * abs(self.z)) ** 2 + st.healthy_sd ** 2 * first,
+                     (ROLE_CHANGE3_SD * abs(self.z3)) ** 2 + st.healthy_sd ** 2 * first)
 
 
 @dataclass(frozen=True, slots=True)
@@ -604,12 +624,12 @@ def _step_events(stp: _Step, x3: ComplexArray | None, var3: float, kappa: _Kappa
 def _late_sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.float64],
                   ks: NDArray[np.int64], picks: LacingPicks, known: list[PickFailure],
                   lost: set[int], var: float, var3: float, kappa: _Kappa, drum: str,
-                  n_tests: float, level: complex, level_var: float, level3: complex,
-                  level3_var: float, first: bool, st: PickSettings,
-                  ) -> tuple[list[PickFailure], complex, float, complex, float] | None:
+                  n_tests: float, head: _Head, st: PickSettings,
+                  ) -> tuple[list[PickFailure], _Level] | None:
     """The late sump-in's events and the level the full web starts from (None: not used).
 
-    ``ks``: the sump-in's revolutions, ``e`` their engagement (:func:`_sump_in`). A pick
+    ``ks``: the sump-in's revolutions, ``e`` their engagement (:func:`_sump_in`);
+    ``head``: the previous level its head is compared with. A pick
     lost before the window on a line that engages within it grows in as its line
     engages; where the line is not whole yet at the sump-in's end, the rest of it
     would show at the full web's start and pass for another lost pick. So the level the
@@ -621,9 +641,6 @@ def _late_sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.floa
         return None
     use, xs, xs3, var_s, s_steps = found
     at = ks[use]
-    head = _Head(level, level_var, level3, level3_var,
-                 (st.role_change_sd * abs(level)) ** 2 + st.healthy_sd ** 2 * first,
-                 (ROLE_CHANGE3_SD * abs(level3)) ** 2 + st.healthy_sd ** 2 * first)
     events = head.events(xs, xs3, 0, s_steps[0].onset, at, var_s, var3, kappa, drum, picks,
                          lost, n_tests, st)
     for stp in s_steps:
@@ -632,15 +649,12 @@ def _late_sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.floa
             _line_by_engagement(found_here[0], stp, xs, e[use], picks, lost, var_s)
         events += found_here
     tail_at = slice(max(s_steps[-1].onset + 1, xs.shape[0] - st.refine_revs), xs.shape[0])
-    n_tail = xs[tail_at].size
     j = np.array([pf.pick_index for pf in events], dtype=np.int64)
     rest = unengaged(picks, e[use][tail_at])[:, j].mean(axis=0)
-    level = complex(xs[tail_at].mean() + rest @ picks.step(1)[j])
-    level_var = var_s * float(kappa(n_tail)) / n_tail
-    if xs3 is not None:
-        level3 = complex(xs3[tail_at].mean() + rest @ picks.step(3)[j])
-        level3_var = var3 * float(kappa(n_tail)) / n_tail
-    return events, level, level_var, level3, level3_var
+    prev = _Level(head.level, head.level_var, head.level3, head.level3_var)
+    return events, prev.of_tail(xs, xs3, tail_at, var_s, var3, kappa,
+                                complex(rest @ picks.step(1)[j]),
+                                complex(rest @ picks.step(3)[j]))
 
 
 def _line_by_engagement(pf: PickFailure, stp: _Step, xs: ComplexArray,
