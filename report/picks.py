@@ -37,6 +37,7 @@ and estimation of jumps in linear systems", IEEE Trans. Autom. Control 21(1), 10
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Iterator
@@ -629,38 +630,63 @@ def _late_sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.floa
     """The late sump-in's events and the level the full web starts from (None: not used).
 
     ``ks``: the sump-in's revolutions, ``e`` their engagement (:func:`_sump_in`);
-    ``head``: the previous level its head is compared with. A pick
-    lost before the window on a line that engages within it grows in as its line
-    engages; where the line is not whole yet at the sump-in's end, the rest of it
-    would show at the full web's start and pass for another lost pick. So the level the
-    full web starts from adds what the lines of the picks found here do not yet engage
-    over the tail it is measured on.
+    ``head``: the previous level its head is compared with. A pick lost before the
+    window on a line that engages within it does not step at its loss: it grows in with
+    its line, which the step search cuts into pieces, each passing for a lost pick. So a
+    step whose shape is its line's engagement ramp (:func:`_line_by_engagement`) is
+    taken as that pick, lost before the window: the sump-in is read again with it known
+    (what its line does not yet engage added back, on the line the shape showed) and its
+    share added to the level the head is compared with, until no step is such a ramp.
+    (A head event's line is known from its angle only, a line either way: it is not
+    taken so, tuning shift 2.) Where a line is not whole at the sump-in's end, the level
+    the full web starts from adds the rest for the picks found here.
     """
-    found = _sump_in(zs, zs3, e, picks, known, var, kappa, st)
-    if found is None:
+    before: list[PickFailure] = []       # lost before the window, lines engaging in it
+    for _ in range(4):
+        found = _sump_in(zs, zs3, e, picks, known + before, var, kappa, st,
+                         need_steps=not before)
+        if found is None:
+            return None
+        use, xs, xs3, var_s, s_steps = found
+        at = ks[use]
+        trial = set(lost) | {pf.pick_index for pf in before}
+        j0 = np.array([pf.pick_index for pf in before], dtype=np.int64)
+        shifted = dataclasses.replace(head, level=head.level + complex(np.sum(picks.step(1)[j0])),
+                                      level3=head.level3 + complex(np.sum(picks.step(3)[j0])))
+        head_end = s_steps[0].onset if s_steps else xs.shape[0]
+        events = shifted.events(xs, xs3, 0, head_end, at, var_s, var3, kappa, drum, picks,
+                                trial, n_tests, st)
+        grown = None
+        for stp in s_steps:
+            here = _step_events(stp, xs3, var3, kappa, at, drum, picks, trial, n_tests, st)
+            # (a pair's step has no one pick's shape)
+            if (len(here) == 1 and grown is None
+                    and _line_by_engagement(here[0], stp, xs, e[use], picks, trial, var_s)):
+                grown = here[0]
+            events += here
+        if grown is None:
+            break
+        # the step was a line engaging, its pick lost before the window: read again with
+        # it known, the line the shape showed
+        before.append(dataclasses.replace(grown, candidates=[(grown.pick_index, 1.0)]))
+    else:
         return None
-    use, xs, xs3, var_s, s_steps = found
-    at = ks[use]
-    events = head.events(xs, xs3, 0, s_steps[0].onset, at, var_s, var3, kappa, drum, picks,
-                         lost, n_tests, st)
-    for stp in s_steps:
-        found_here = _step_events(stp, xs3, var3, kappa, at, drum, picks, lost, n_tests, st)
-        if len(found_here) == 1:        # (a pair's step has no one pick's shape)
-            _line_by_engagement(found_here[0], stp, xs, e[use], picks, lost, var_s)
-        events += found_here
-    tail_at = slice(max(s_steps[-1].onset + 1, xs.shape[0] - st.refine_revs), xs.shape[0])
+    lost.update(trial)
+    last = s_steps[-1].onset + 1 if s_steps else 0
+    tail_at = slice(max(last, xs.shape[0] - st.refine_revs), xs.shape[0])
     j = np.array([pf.pick_index for pf in events], dtype=np.int64)
     rest = unengaged(picks, e[use][tail_at])[:, j].mean(axis=0)
     prev = _Level(head.level, head.level_var, head.level3, head.level3_var)
-    return events, prev.of_tail(xs, xs3, tail_at, var_s, var3, kappa,
-                                complex(rest @ picks.step(1)[j]),
-                                complex(rest @ picks.step(3)[j]))
+    return before + events, prev.of_tail(xs, xs3, tail_at, var_s, var3, kappa,
+                                         complex(rest @ picks.step(1)[j]),
+                                         complex(rest @ picks.step(3)[j]))
 
 
 def _line_by_engagement(pf: PickFailure, stp: _Step, xs: ComplexArray,
                         e: NDArray[np.float64], picks: LacingPicks, lost: set[int],
-                        var: float) -> None:
-    """Choose among a sump-in step's candidate picks by how the step came in.
+                        var: float) -> bool:
+    """Choose among a sump-in step's candidate picks by how the step came in; True when
+    the pick chosen was lost before, its line engaging at the step.
 
     A pick lost during the sump-in on a line already engaged is a sharp step at its
     loss; one lost before it on a line engaging there grows in with its line's
@@ -669,9 +695,7 @@ def _line_by_engagement(pf: PickFailure, stp: _Step, xs: ComplexArray,
     the step, fitted with each candidate's own shape (its level before the step, its
     template step), tells which. ``pf`` is updated in place (and ``lost``).
     """
-    cands = [c for c, _ in pf.candidates]
-    if len(cands) < 2:
-        return
+    cands = [c for c, _ in pf.candidates] or [pf.pick_index]
     span = slice(stp.pre.start, stp.post.stop)
     k = np.arange(span.start, span.stop)
     before = complex(xs[stp.pre].mean())
@@ -695,11 +719,12 @@ def _line_by_engagement(pf: PickFailure, stp: _Step, xs: ComplexArray,
     if best == pf.pick_index:
         pf.pick_index_probability = float(w.max())
     pf.candidates = sorted(zip(cands, w.tolist(), strict=True), key=lambda cw: -cw[1])
+    return bool(e_on < picks.start[pf.pick_index] + picks.width[pf.pick_index])
 
 
 def _sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.float64],
              picks: LacingPicks, known: list[PickFailure], var: float, kappa: _Kappa,
-             st: PickSettings,
+             st: PickSettings, need_steps: bool = True,
              ) -> tuple[NDArray[np.int64], ComplexArray, ComplexArray | None, float,
                         list[_Step]] | None:
     """The late sump-in before a pass's full web, if it shows steps of the imbalance.
@@ -736,7 +761,7 @@ def _sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.float64],
     var_s = max(_noise_var(xs), 0.5 * var)
     C = np.concatenate(([0.0 + 0.0j], np.cumsum(xs)))
     steps = _segment_steps(C, xs, 0, xs.shape[0], var_s, kappa, st)
-    if not steps:
+    if not steps and need_steps:
         return None
     return use, xs, xs3, var_s, steps
 

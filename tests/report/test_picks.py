@@ -250,6 +250,35 @@ def test_pick_whose_line_is_still_engaging_as_the_sump_in_ends_is_one_event(
         assert [ev.pick_index for ev in events] == [27], f"seed {seed}"
 
 
+def test_pick_whose_line_engages_early_in_the_sump_in_is_one_event(
+        picks: LacingPicks) -> None:
+    # Pick 22 (its line at 0.81-0.88 of the web) lost in the stop before the sump-in: in
+    # the late sump-in (from 0.8 of the web) its line engages over a third of the window
+    # and the step search cut that ramp into pieces, each reported as a lost pick (fresh
+    # shifts 30 and 33: two false picks each). The step the ramp shows is taken as the
+    # pick lost before, and the sump-in read again with it known. With pick 13 lost in
+    # the same stop (its line engaged all along) both are found.
+    for seed in range(4):
+        for lost in ((22,), (13, 26)):
+            rng = np.random.default_rng(80 + seed)
+            n_sump, n_full = 100, 400
+            n = n_sump + n_full
+            e = np.ones(n)
+            e[:n_sump] = np.linspace(0.8, 1.0, n_sump, endpoint=False)
+            seen = 1.0 - unengaged(picks, e)
+            z = complex_noise(rng, n, 0.006)
+            for j in lost:
+                z += _lost(picks, j) * seen[:, j]
+            sump = np.zeros(n, dtype=bool)
+            sump[:n_sump] = True
+            events, _ = detect_pick_failures(z, ~sump, np.zeros(n, dtype=np.int64), "left",
+                                             picks, sump=sump, engagement=e)
+            got = [ev.pick_index for ev in events]
+            assert len(got) == len(lost), (seed, lost, got)
+            # the line engaging is told by its shape; an engaged one only by its angle
+            assert lost[-1] in got, (seed, lost, got)
+
+
 def test_two_picks_lost_together_are_two_events(picks: LacingPicks) -> None:
     rng = np.random.default_rng(18)
     z = complex_noise(rng, 600, SD)
