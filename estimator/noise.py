@@ -1,7 +1,8 @@
 r"""Noise model of the estimator: measurement noise from the sensor specification,
 process noise of the shaping filters tuned once (see :data:`DEFAULT_TUNING`).
 
-Tuning seeds (`plain-coal`): 1, then 1, 4, 5 and 6 for the harmonic-7 designs. The
+Tuning seeds (`plain-coal`): 1, then 1, 4, 5 and 6 for the harmonic-7 and offset-sine
+designs. The
 evaluation seeds (2, 3, 11, 12, 13 in ``tests/estimator/test_table2.py``) were never
 tuned on.
 
@@ -145,8 +146,8 @@ DEFAULT_TUNING = EkfNoise(
 PICK_LINES = (False,) * 4 + (True, True) + (False,) * 2
 
 #: Per design, tuned once with ``benchmarks/tune_noise.py`` on `plain-coal` seed 1 (the
-#: harmonic-7 designs' cutting loads then on seeds 1, 4, 5 and 6; never on an evaluation
-#: seed). A design whose internal model misses part of the forces needs
+#: harmonic-7 designs' cutting loads and offset-sine then on seeds 1, 4, 5 and 6; never
+#: on an evaluation seed). A design whose internal model misses part of the forces needs
 #: random walks fast enough to follow that part: the step design's steps must follow the
 #: drum harmonics.
 TUNING: dict[str, EkfNoise] = {
@@ -155,8 +156,31 @@ TUNING: dict[str, EkfNoise] = {
                      pick_lines=PICK_LINES),
     # seed 1, grid steps 1e4-1e5 x sine 1e3-1e4 x residual x0.5-1: 1e4 x 1e4 gives the
     # smoother's worst 1.91 % (3e4 x 3e3: 2.40 %) with the smoother below the filter by at
-    # least 0.09 % on every force (3e4 x 3e3: 0.003 %)
-    "offset-sine": EkfNoise(step_density=(1e4,) * 8, harmonic_density=(1e4,) * 8,
+    # least 0.09 % on every force (3e4 x 3e3: 0.003 %). That failed on the other tuning
+    # seeds: on seed 5 F_xr's bias 0.117 %, on seed 4 F_xl's smoother 0.016 % above the
+    # filter. Retuned on seeds 1, 4, 5 and 6 together (helper acc4; worst over the four
+    # of |bias|, smoother margin below the filter, RMSE margins step - offset-sine and
+    # offset-sine - harmonic7 on the cutting loads, filter and smoother):
+    # - cutting steps 3e3-3e4 x sines 3e3-3e4 (normal 1e4 x 1e4): only 1e4 x 1e4 passes
+    #   step >= offset-sine at all (+0.036 %); faster sines put the smoother above the
+    #   filter (-0.09 %), slower ones the sine above the step (-0.23 to -2.2 %);
+    # - normal forces' steps 3e3-3e4 x sines 3e3-3e4: bias 0.116-0.118 % on every row;
+    #   normal steps 3e4 lift the smoother margin to +0.065 % (3e3 with sines 3e3:
+    #   -0.57 %);
+    # - force_residual x0.25-x2 of the default: the bias follows it (x2: 0.14-0.16 %,
+    #   x0.5: 0.093-0.097 %, x0.25: 0.082-0.086 %), the step margin falls below x0.35;
+    # - cutting steps 5e3-7e3 x residual x0.25-0.35 x residual_time 0.005-0.02 s x plant
+    #   1e-3-3e-3 (normal steps 3e4, sines 1e4): plant 3e-3 takes 0.006 % off the bias.
+    # Chosen cutting steps 5e3, normal 3e4, sines 1e4, residual x0.35, 0.02 s, plant
+    # 3e-3: bias 0.078 % (F_xr, seed 5), smoother below the filter by 0.069 %, step -
+    # offset-sine 0.159 %, offset-sine - harmonic7 0.365 %, smoother worst 2.13 %
+    # (before: 0.117, -0.016, 0.036, 0.385, 2.13). Fresh seeds 200-205 (not tuned on):
+    # bias 0.050-0.094 % (the F_yl every design shares on 203), margins 0.066, 0.155 and
+    # 0.343 %.
+    "offset-sine": EkfNoise(step_density=(3e4, 3e4) + (5e3,) * 6,
+                            harmonic_density=(1e4,) * 8,
+                            force_residual=(1.4e3, 1.4e3) + (5.25e2,) * 6,
+                            residual_time=0.02, plant_accel_density=3e-3,
                             pick_lines=PICK_LINES),
     # plain-coal seed 1, smoother worst / mean RMSE (benchmarks/tune_noise.py):
     # - steps of the cutting loads 5e2-1e5 x harmonics 1e1-3e3: 1.13 / 0.67 % at
