@@ -29,6 +29,13 @@ drum's F_yl (measured on seeds 1-6 and 11-13):
   above 10 Hz not at all), where the true moment has its content (7.7 kN m at
   0.5-2 Hz, 5.6 at 2-5 Hz): no model of the moment's smoothness removes it.
 
+The same transducer sets F_yl's mean error over a log: the mean of its white noise
+over the 97 s steady span of `plain-coal` (sd 20 N m, 9 N of F_yl, 0.03-0.04 % of its
+mean) goes into F_yl through the arm's moment balance, alike in every design (seed 13:
++54 N m, F_yl -0.10 %; with that noise x0.01, +0.008 %; helper acc4, a diagnostic
+simulation, not tuned on). It is not a model term: with all sensor noise x0.01 every
+force's mean error is 0.000 % (seed 203).
+
 The arm angle sensor does not lower that transducer's share at its specified noise
 (1.745e-4 rad a sample): as a spring the cylinder's moment follows from the angle to
 :math:`K_h\sigma_\beta` = 4.1 kN m a sample (4.8 with the damper's rate term), worse

@@ -10,7 +10,13 @@ What is asserted, with its tolerance:
 
 - unbiased: |mean error| <= 0.1 % of the fiducial mean, every design and force (seed 13
   reaches 0.097-0.103 % on F_yl in every design alike, about -22 N, in each quarter of
-  the span: 2.5 times its block-bootstrap sd; its slow run allows 0.12 %);
+  the span: 2.5 times its block-bootstrap sd; its slow run allows 0.12 %). No model term:
+  it is the mean of the left cylinder moment transducer's white noise over the 97 s
+  steady span, +54 N m (2.7 times the 20 N m sd of such a mean), through the arm's
+  moment balance (about 2.2 m): -24 N. Simulated with that noise x0.01 (a diagnostic,
+  helper acc4) seed 13's F_yl bias is +0.008 %; seed 203's goes -0.096 -> -0.024 %, and
+  with the sensors' noise x0.01 every force's is 0.000 %. Other noise draws on the same
+  physics give other biases (seed 203: -0.14 to +0.04 %);
 - internal model principle: RMSE step >= offset-sine >= harmonic7 for the six cutting
   loads, filter and smoother;
 - the smoother below the filter for every force in every design that carries sinusoids
