@@ -63,6 +63,12 @@ class PickSettings:
 
     #: GLR threshold h: the false-alarm probability of one test is exp(-h).
     glr_threshold: float = 22.0
+    #: Threshold of the one test at the head of each segment (a pass's full web, or its
+    #: late sump-in) against the level the drum had before: one test per segment, not a
+    #: scan over windows and positions. exp(-12) = 6e-6 per test, 7e-4 over the ~120 heads
+    #: of an 8-hour shift; the heads of the tuning and development shifts with no loss
+    #: before them gave at most 2.8 (88 heads).
+    head_threshold: float = 12.0
     #: Smallest step that counts [share of the web]; the smallest pick (end ring) is
     #: 1/64 = 0.0156.
     min_step: float = 0.006
@@ -99,8 +105,10 @@ class PickSettings:
     sump_change_sd: float = 0.09
 
     def __post_init__(self) -> None:
-        if self.glr_threshold <= 0 or self.min_step < 0 or not self.windows:
-            raise ValueError("glr_threshold > 0, min_step >= 0 and some windows are needed")
+        if (self.glr_threshold <= 0 or self.head_threshold <= 0 or self.min_step < 0
+                or not self.windows):
+            raise ValueError("glr_threshold > 0, head_threshold > 0, min_step >= 0 and some "
+                             "windows are needed")
 
 
 @dataclass(slots=True)
@@ -501,6 +509,8 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
     lost: set[int] = set()
     cuts = [(int(a), int(b)) for a, b in itertools.pairwise(np.concatenate(
         ([0], np.flatnonzero(np.diff(seg) != 0) + 1, [n_tot])))]
+    # one head test per pass's full web and one per its late sump-in
+    n_heads = 2.0 * len(cuts)
     kappas, seg_steps = _steps_and_wander(C, x, cuts, var, st)
     prev = _Level()
     first = True
@@ -512,8 +522,8 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
             if zs3 is not None and not np.isfinite(zs3).all():
                 zs3 = None
             late = _late_sump_in(z[ks], zs3, engagement[ks], ks, picks, events, lost, var,
-                                 var3, kappa, drum, n_tests, prev.head(st.role_change_sd,
-                                                                       first, st), st)
+                                 var3, kappa, drum, (n_tests, n_heads),
+                                 prev.head(st.role_change_sd, first, st), st)
             if late is not None:
                 # The late sump-in is a segment of its own: its first level against the
                 # previous pass's last, its steps, and its last level is what the full
@@ -524,7 +534,7 @@ def detect_pick_failures(z: ComplexArray, usable: NDArray[np.bool_],
                 change_sd = st.sump_change_sd
         head = prev.head(change_sd, first, st)
         events += head.events(x, x3, a, steps[0].onset if steps else b, idx, var, var3, kappa,
-                              drum, picks, lost, n_tests, st)
+                              drum, picks, lost, n_heads, st)
         for stp in steps:
             events += _step_events(stp, x3, var3, kappa, idx, drum, picks, lost, n_tests, st)
         last = steps[-1].onset + 1 if steps else a
@@ -593,12 +603,12 @@ class _Head:
         v = var * float(kappa(late.size)) / late.size + self.level_var + self.sys_var
         early = complex(head[:head.size // 2].mean() - self.level)
         kept = float(np.real(np.conj(d) * early)) / max(abs(d) ** 2, 1e-30)
-        if not (abs(d) ** 2 / v > st.glr_threshold and abs(d) > st.min_step and kept > 0.5):
+        if not (abs(d) ** 2 / v > st.head_threshold and abs(d) > st.min_step and kept > 0.5):
             return []
         m = np.arange(1, head.size + 1)
         v_m = var * kappa(m) / m + self.level_var + self.sys_var
         lam_m = np.abs(np.cumsum(head) / m - self.level) ** 2 / v_m
-        hit = np.flatnonzero((lam_m > st.glr_threshold) & (m >= 2))
+        hit = np.flatnonzero((lam_m > st.head_threshold) & (m >= 2))
         det = a + (int(hit[0]) if hit.size else head.size - 1)
         obs3 = None
         if x3 is not None:
@@ -625,12 +635,13 @@ def _step_events(stp: _Step, x3: ComplexArray | None, var3: float, kappa: _Kappa
 def _late_sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.float64],
                   ks: NDArray[np.int64], picks: LacingPicks, known: list[PickFailure],
                   lost: set[int], var: float, var3: float, kappa: _Kappa, drum: str,
-                  n_tests: float, head: _Head, st: PickSettings,
+                  n_tests: tuple[float, float], head: _Head, st: PickSettings,
                   ) -> tuple[list[PickFailure], _Level] | None:
     """The late sump-in's events and the level the full web starts from (None: not used).
 
     ``ks``: the sump-in's revolutions, ``e`` their engagement (:func:`_sump_in`);
-    ``head``: the previous level its head is compared with. A pick lost before the
+    ``head``: the previous level its head is compared with; ``n_tests``: the tests of the
+    step search and of the heads (for the confidence). A pick lost before the
     window on a line that engages within it does not step at its loss: it grows in with
     its line, which the step search cuts into pieces, each passing for a lost pick. So a
     step whose shape is its line's engagement ramp (:func:`_line_by_engagement`) is
@@ -655,10 +666,10 @@ def _late_sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.floa
                                       level3=head.level3 + complex(np.sum(picks.step(3)[j0])))
         head_end = s_steps[0].onset if s_steps else xs.shape[0]
         events = shifted.events(xs, xs3, 0, head_end, at, var_s, var3, kappa, drum, picks,
-                                trial, n_tests, st)
+                                trial, n_tests[1], st)
         grown = None
         for stp in s_steps:
-            here = _step_events(stp, xs3, var3, kappa, at, drum, picks, trial, n_tests, st)
+            here = _step_events(stp, xs3, var3, kappa, at, drum, picks, trial, n_tests[0], st)
             # (a pair's step has no one pick's shape)
             if (len(here) == 1 and grown is None
                     and _line_by_engagement(here[0], stp, xs, e[use], picks, trial, var_s)):
@@ -736,25 +747,17 @@ def _sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.float64],
     A drum that cuts part of the web shows only the lost picks of the lines it engages
     (:func:`imbalance`): the picks already found lost (``known``) add what their lines
     do not yet engage, so the series is on the full web's scale. That needs their
-    lines: where a found pick's candidates sit on different lines, only the revolutions
-    after all of those lines engage are used (a wrong line engaging looks like a
-    step). The sump-in's noise is its own (a slower feed), never below half the full
-    web's (a guard for a short series).
+    lines: where a found pick's candidates sit on different lines, the sump-in itself
+    tells which (:func:`_known_lines`). The sump-in's noise is its own (a slower feed),
+    never below half the full web's (a guard for a short series).
 
     Returns the revolutions used (indices into ``zs``), the corrected series there at
     orders 1 and 3, its noise variance and its steps.
     """
-    e_min = st.sump_engagement
-    lost_j: list[int] = []
-    for pf in known:
-        cands = [c for c, _ in pf.candidates] or [pf.pick_index]
-        if np.unique(picks.start[cands]).size > 1:
-            e_min = max(e_min, float(np.max(picks.start[cands] + picks.width[cands])))
-        lost_j.append(pf.pick_index)
-    use = np.flatnonzero(e >= e_min)
+    use = np.flatnonzero(e >= st.sump_engagement)
     if use.size < st.min_sump_revs:
         return None
-    j = np.array(lost_j, dtype=np.int64)
+    j = _known_lines(zs[use], e[use], picks, known, var, kappa, st)
     miss = unengaged(picks, e[use])[:, j]
     xs = zs[use] + miss @ picks.step(1)[j]
     xs3 = None if zs3 is None else zs3[use] + miss @ picks.step(3)[j]
@@ -764,6 +767,76 @@ def _sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.float64],
     if not steps and need_steps:
         return None
     return use, xs, xs3, var_s, steps
+
+
+def _piecewise_cost(x: ComplexArray, var: float, kappa: _Kappa, st: PickSettings) -> float:
+    """How well steps explain ``x``: residual about its levels between the steps found,
+    over the noise variance, plus the GLR threshold for each step (a penalised fit)."""
+    C = np.concatenate(([0.0 + 0.0j], np.cumsum(x)))
+    steps = _segment_steps(C, x, 0, x.shape[0], var, kappa, st)
+    keep = np.ones(x.shape[0], dtype=bool)
+    bounds = [0]
+    for s in steps:
+        keep[s.onset] = False        # holds part of each level
+        bounds.append(s.onset)
+    bounds.append(x.shape[0])
+    rss = 0.0
+    for a, b in itertools.pairwise(bounds):
+        seg = x[a:b][keep[a:b]]
+        if seg.size:
+            rss += float(np.sum(np.abs(seg - seg.mean()) ** 2))
+    return rss / var + st.glr_threshold * len(steps)
+
+
+#: Most found picks of uncertain line whose lines a sump-in chooses among together.
+_MAX_UNCERTAIN_LINES = 3
+
+
+def _known_lines(zs: ComplexArray, e: NDArray[np.float64], picks: LacingPicks,
+                 known: list[PickFailure], var: float, kappa: _Kappa,
+                 st: PickSettings) -> NDArray[np.int64]:
+    """The picks (so the lines) the found picks ``known`` stand for in a sump-in.
+
+    A found pick's line is uncertain where its candidates sit on different lines (vane
+    lines 0.18 rad apart, within the angle's uncertainty). Added back on the wrong line,
+    its share appears as a ramp down where that line engages and up where its own does;
+    on the right one the series is flat but for the sump-in's own steps. So each
+    combination of candidates (whose lines engage within the sump-in) is tried and the
+    one whose corrected series steps explain best, weighed with the candidates'
+    probabilities, is used.
+    """
+    chosen = [pf.pick_index for pf in known]
+    options: list[list[tuple[int, float]]] = []
+    where: list[int] = []
+    for i, pf in enumerate(known):
+        cands = [(c, p) for c, p in pf.candidates] or [(pf.pick_index, 1.0)]
+        lines = {float(picks.start[c]) for c, _ in cands}
+        ends = max(float(picks.start[c] + picks.width[c]) for c, _ in cands)
+        if len(lines) > 1 and ends > float(e.min()):
+            options.append(cands)
+            where.append(i)
+    if not options:
+        return np.array(chosen, dtype=np.int64)
+    # the least certain first when there are too many to try together
+    order = np.argsort([max(p for _, p in o) for o in options])[:_MAX_UNCERTAIN_LINES]
+    options = [options[k] for k in order]
+    where = [where[k] for k in order]
+    var_s = max(_noise_var(zs), 0.5 * var)
+    best, best_cost = chosen, math.inf
+    for combo in itertools.product(*options):
+        trial = list(chosen)
+        prior = 0.0
+        for i, (c, p) in zip(where, combo, strict=True):
+            trial[i] = c
+            prior += math.log(max(p, 1e-6))
+        if len(set(trial)) < len(trial):
+            continue
+        j = np.array(trial, dtype=np.int64)
+        x = zs + unengaged(picks, e)[:, j] @ picks.step(1)[j]
+        cost = _piecewise_cost(x, var_s, kappa, st) - 2.0 * prior
+        if cost < best_cost:
+            best, best_cost = trial, cost
+    return np.array(best, dtype=np.int64)
 
 
 def _events(drum: str, onset: int, detect: int, step: complex, var_step: float,

@@ -141,6 +141,46 @@ def test_loss_during_a_turnaround_is_found_at_the_next_pass(picks: LacingPicks) 
     assert events[0].onset_rev == 400
 
 
+def _role_change(picks: LacingPicks, before: tuple[int, ...], stop: tuple[int, ...],
+                 mismatch: complex, rng: np.random.Generator) -> np.ndarray:
+    """Two passes of 500 revolutions: ``before`` lost in the first (200 apart), ``stop`` in the stop
+    between them; the second pass sees the first's level off by ``mismatch`` of it (the
+    change of role)."""
+    z = complex_noise(rng, 1000, 0.006)
+    for k, j in enumerate(before):
+        z[100 + 200 * k:] += _lost(picks, j)
+    z[500:] += (mismatch * sum((_lost(picks, j) for j in before), 0j)
+                + sum((_lost(picks, j) for j in stop), 0j))
+    return z
+
+
+def test_two_end_ring_picks_lost_in_a_stop_on_an_imbalanced_drum(
+        picks: LacingPicks) -> None:
+    # Development shift 29's right drum: pick 20 (vane) and 38 (end ring) lost before,
+    # a level of 0.078 of the web; end-ring picks 30 and 43 lost in the stop at the face
+    # end, a step of 0.029 across the change of role, whose 10 % of the level (0.008)
+    # makes it 3.7 standard deviations: under the scan's threshold (22 for its square),
+    # over the head test's (12). A role change off by twice its allowance, whichever
+    # way, is no event.
+    seg = np.zeros(1000, dtype=np.int64)
+    seg[500:] = 1
+    for seed in range(4):
+        rng = np.random.default_rng(90 + seed)
+        z = _role_change(picks, (20, 38), (30, 43), 0j, rng)
+        events, _ = _run(z, picks, seg)
+        assert [e.pick_index for e in events][:2] == [20, 38], f"seed {seed}"
+        later = events[2:]
+        # found at the head; which end-ring picks two of them are, one step cannot say
+        assert later and all(e.onset_rev == 500 and picks.width[e.pick_index] < 0.02
+                             for e in later), f"seed {seed}"
+        # with the scan's threshold at the head too, they are not seen
+        events, _ = _run(z, picks, seg, head_threshold=22.0)
+        assert [e.pick_index for e in events] == [20, 38], f"seed {seed}"
+        z = _role_change(picks, (20, 38), (), 0.2 * np.exp(0.5j * math.pi * seed), rng)
+        events, _ = _run(z, picks, seg)
+        assert [e.pick_index for e in events] == [20, 38], f"seed {seed}"
+
+
 def _face_end(picks: LacingPicks, first: int, stop: int, sump: int,
               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                  np.ndarray, np.ndarray, dict[int, int]]:
@@ -207,10 +247,18 @@ def test_sump_in_adds_back_the_found_picks_of_lines_not_yet_engaged(
     assert len(steps) == 1 and abs(steps[0].onset - 50) <= 2
     assert_close(steps[0].step, _lost(picks, 6), rtol=0, atol=0.01)
     assert_close(xs[:40].mean(), _lost(picks, 26), rtol=0, atol=0.005)
-    # a found pick whose candidates sit on two lines: only the revolutions after both
-    # engage are used (there are 31 of them here, after pick 6's loss: no step)
-    known[0].candidates = [(26, 0.6), (24, 0.4)]
-    assert _sump_in(z, None, e, picks, known, 0.006 ** 2, kappa, st) is None
+    # A found pick whose candidates sit on two lines (24 engages at 0.88-0.94 of the
+    # web, 26 at 0.94-1.0): the sump-in's ramp tells which, even against the odds the
+    # full web gave. Taken on the wrong line, its share would show as a ramp down at
+    # 0.88 and up at 0.94: two steps of a pick's share that are no loss.
+    for prior in (0.6, 0.4, 0.2):
+        known[0].candidates = [(24, prior), (26, 1.0 - prior)]
+        known[0].pick_index = 24 if prior > 0.5 else 26
+        found = _sump_in(z, None, e, picks, known, 0.006 ** 2, kappa, st)
+        assert found is not None, f"prior {prior}"
+        _, xs, _, _, steps = found
+        assert [abs(s.onset - 50) <= 2 for s in steps] == [True], f"prior {prior}"
+        assert_close(xs[:40].mean(), _lost(picks, 26), rtol=0, atol=0.005)
 
 
 def test_sump_in_adds_no_event_on_a_drum_with_a_deep_line_lost(picks: LacingPicks) -> None:
