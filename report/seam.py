@@ -102,6 +102,11 @@ class SeamSettings:
     #: pass. A drum's sump-in ratios sit at most 0.042 from its full-speed ones on the
     #: tuning seeds (a score of 2 at this scale), a 0.13 m band moves them by 0.15 [-].
     carry_scale: float = 0.03
+    #: Least scale, along the rock's direction, of a sump-in's baseline learned
+    #: backwards in time (:func:`_rock_from_the_start`): the first lines' ratios stray
+    #: from the later ones by up to 0.05 across it on the tuning and development shifts,
+    #: rock of 0.16-0.30 m moved them by 0.27 along it [-].
+    backward_scale: float = 0.03
 
 
 @dataclass(frozen=True, slots=True)
@@ -323,6 +328,10 @@ def detect_out_of_seam(
     for drum, ds in state.items():
         if ds.on:
             episodes.append(ds.close(drum, revs[drum], True, score, dxs, dys, rhos, dls, st))
+    for drum, r in revs.items():
+        episodes = _rock_from_the_start(drum, r, roles[drum], features[drum], episodes,
+                                        score[drum], smooth[drum], dxs[drum], dys[drum],
+                                        rhos[drum], dls[drum], st)
     episodes = [e for e in episodes if e.last_rev - e.first_rev + 1 >= st.min_revs]
     episodes.sort(key=lambda e: int(revs[e.drum].t_start_ns[e.first_rev]))
     return episodes, smooth
@@ -366,6 +375,113 @@ def _references(base: dict[tuple[str, bool, bool], _Role], key: tuple[str, bool,
         if len(other.values) >= st.min_baseline_revs:
             bx, by, bl, sx, sy = other.baseline(st)
             out.append((bx, by, bl, max(sx, st.carry_scale), max(sy, st.carry_scale)))
+    return out
+
+
+def _rock_from_the_start(drum: str, r: Revolutions, ro: RevolutionRoles, f: SeamFeatures,
+                         found: list[SeamEpisode], score: NDArray[np.float64],
+                         smooth: NDArray[np.float64], dx: NDArray[np.float64],
+                         dy: NDArray[np.float64], rho: NDArray[np.float64],
+                         dl: NDArray[np.float64], st: SeamSettings) -> list[SeamEpisode]:
+    """Rock a drum met from a sump-in's first lines on, found backwards in time.
+
+    A sump-in's baseline is learned on its own first revolutions (its ratios are its
+    own: part of the web, half speed), so rock met from the start is the baseline and
+    the forward scan never sees it (development shift 31, fresh shifts 33, 35, 37:
+    bands 0.16-0.30 m deep). The report is offline: each pass's sump-in is scanned
+    again from its end back to its start, the baseline learned on its later, clean
+    revolutions. Its first lines' ratios stray from the later ones as the web engages
+    (the end ring, then the vane, take their chips), so the backward score is not the
+    free change in ``(x, y)`` but its part along the direction rock moves them, towards
+    :func:`rock_direction` of the drum's role (roof for the leading drum, which cuts the
+    top of the seam, floor for the trailing one), over the baseline's scale along it
+    (at least :attr:`SeamSettings.backward_scale`), averaged over :data:`SLOW_REVS`
+    revolutions like the forward sump-in score. An episode counts only where the forward
+    scan was blind, starting in the sump-in's first
+    :attr:`SeamSettings.min_baseline_revs` revolutions; it replaces what the forward scan
+    found overlapping it. The revolutions' scores and changes in the figures and the
+    episode are the backward ones. Returns ``found`` with the drum's episodes so
+    amended.
+    """
+    cut = ro.slow & ro.even_speed & np.isfinite(f.x) & (ro.pass_index >= 0)
+    out = list(found)
+    for p in np.unique(ro.pass_index[cut]):
+        idx = np.flatnonzero(cut & (ro.pass_index == p))
+        if idx.size < 2 * st.min_baseline_revs:
+            continue
+        lead = bool(ro.leading[idx[0]])
+        contact = "roof" if lead else "floor"
+        rx, ry = rock_direction(lead, contact)
+        vals: deque[tuple[float, float, float]] = deque(maxlen=st.baseline_revs)
+        pending: deque[int] = deque()
+        recent: deque[float] = deque(maxlen=SLOW_REVS)
+        on = False
+        first = last = -1
+        below = 0
+        run_from = -1       # where the present run of the short score above off began
+        base: dict[int, tuple[float, float, float, float, float, float]] = {}
+        for k in idx[::-1]:
+            sm = 0.0
+            if len(vals) >= st.min_baseline_revs:
+                arr = np.asarray(vals)
+                bx, by, bl = np.median(arr, axis=0)
+                ux, uy = rx - bx, ry - by
+                norm = math.hypot(ux, uy)
+                ux, uy = ux / norm, uy / norm
+                proj = (arr[:, 0] - bx) * ux + (arr[:, 1] - by) * uy
+                scale = max(1.4826 * float(np.median(np.abs(proj - np.median(proj)))),
+                            st.backward_scale)
+                recent.append(((f.x[k] - bx) * ux + (f.y[k] - by) * uy) / scale)
+                sm = math.sqrt(len(recent)) * sum(recent) / len(recent)
+                edge = sum(list(recent)[-st.smooth_revs:]) / min(len(recent), st.smooth_revs)
+                run_from = -1 if edge <= st.off_score else (int(k) if run_from < 0 else run_from)
+                base[int(k)] = (float(bx), float(by), float(bl), float(sm),
+                                float(recent[-1]), scale)
+            if not on and sm > st.on_score:
+                # the episode ends (in time) where its run above the lower threshold began
+                on, last, below = True, (run_from if run_from >= 0 else int(k)), 0
+                pending.clear()
+            elif on:
+                if sm > st.off_score:
+                    below = 0
+                else:
+                    below += 1
+                    if below >= st.off_revs:
+                        break
+            if on:
+                if sm > st.off_score:
+                    first = int(k)
+                continue
+            pending.append(int(k))
+            if sm > st.off_score and len(pending) <= st.max_pending_revs:
+                continue
+            while len(pending) > st.guard_revs:
+                j = pending.popleft()
+                vals.append((float(f.x[j]), float(f.y[j]), float(f.load_n[j])))
+        if not on or first > idx[st.min_baseline_revs - 1]:
+            continue
+        # the episode's revolutions: from the first that still scores above the lower
+        # threshold (found going back) to the sump-in's first, or to where it fell
+        ks = idx[(idx >= first) & (idx <= last)]
+        for k in ks:
+            bx, by, bl, sm, one, _ = base[int(k)]
+            xi, yi = float(f.x[k]), float(f.y[k])
+            score[k] = max(one, 0.0)
+            smooth[k] = max(sm, smooth[k]) if np.isfinite(smooth[k]) else sm
+            dx[k], dy[k] = xi - bx, yi - by
+            dl[k] = float(f.load_n[k]) / bl - 1.0 if bl > 0 else 0.0
+            qx, qy = rx - xi, ry - yi
+            rho[k] = max(0.0, ((xi - bx) * qx + (yi - by) * qy) / max(qx * qx + qy * qy, 1e-9))
+        ep = _make(drum, r, int(ks[0]), int(ks[-1]), False, score, dx, dy, rho, dl, st)
+        ep.contact = contact
+        ep.peak_score = float(max(base[int(k)][3] for k in ks))
+        ep.confidence = 1.0 - math.exp(-max(ep.peak_score - st.on_score, 0.0) / 2.0) * 0.5
+        # what the forward scan found there was this rock against a baseline of rock
+        # (leaving a floor band looks like meeting roof rock): the backward episode
+        # replaces it
+        out = [e for e in out if e.drum != drum or e.last_rev < ep.first_rev
+               or e.first_rev > ep.last_rev]
+        out.append(ep)
     return out
 
 

@@ -243,3 +243,62 @@ def test_episode_in_a_sump_in_starts_where_its_score_first_rose() -> None:
     assert np.nanmax(smooth["right"][150:188]) < SeamSettings().on_score
     assert got[0][0] == "roof"
     assert abs(got[0][1] - 150) <= 8 and abs(got[0][2] - 299) <= 3
+
+
+def _sump_in(rng: np.random.Generator, n: int, leading: bool, first_lines: tuple[float, float],
+             rock: tuple[int, float] | None) -> tuple[Revolutions, RevolutionRoles,
+                                                     SeamFeatures]:
+    """One pass's sump-in (slow all along) of a drum: coal whose ratios stray by
+    ``first_lines`` (x, y) over the first 40 revolutions as the web engages, and rock of
+    share ``rock[1]`` of the load from the first revolution to ``rock[0]``."""
+    r, ro = _drum("left", n, leading)
+    ro = dataclasses.replace(ro, slow=np.ones(n, dtype=bool))
+    fade = np.clip(1.0 - np.arange(n) / 40.0, 0.0, 1.0)
+    x = COAL[leading][0] + first_lines[0] * fade
+    y = COAL[leading][1] + first_lines[1] * fade
+    if rock is not None:
+        b, share = rock
+        rx, ry = rock_direction(leading, "roof" if leading else "floor")
+        x[:b] = (x[:b] + share * rx) / (1 + share)
+        y[:b] = (y[:b] + share * ry) / (1 + share)
+    sd = 0.015      # a sump-in's first lines are light: noisy ratios
+    f = SeamFeatures(x + sd * rng.standard_normal(n), y + sd * rng.standard_normal(n),
+                     np.linspace(1e3, 10e3, n))
+    return r, ro, f
+
+
+def test_rock_from_a_sump_ins_first_lines_is_found_backwards() -> None:
+    # Fresh shift 37's left drum (trailing) met a 0.30 m floor band from the first
+    # lines of the log's first sump-in: its ratios moved by (0.14, 0.25), a rock share
+    # of about 0.3. The forward scan learns the sump-in's baseline on the rock and sees
+    # nothing; scanned backwards the baseline is the coal after it.
+    for seed in range(3):
+        rng = np.random.default_rng(40 + seed)
+        r, ro, f = _sump_in(rng, 300, False, (0.0, 0.0), (120, 0.3))
+        found, smooth = detect_out_of_seam({"left": r}, {"left": ro}, {"left": f})
+        got = [(e.contact, e.first_rev, e.last_rev) for e in found]
+        assert len(got) == 1, (seed, got)
+        assert got[0][0] == "floor" and got[0][1] <= 2 and abs(got[0][2] - 119) <= 3, got
+        assert np.nanmax(smooth["left"][:120]) > SeamSettings().on_score
+        # a shallower band, a share of 0.1 (about 0.1 m)
+        r, ro, f = _sump_in(rng, 300, False, (0.0, 0.0), (80, 0.1))
+        found, _ = detect_out_of_seam({"left": r}, {"left": ro}, {"left": f})
+        assert [(e.first_rev <= 2, abs(e.last_rev - 79) <= 4) for e in found] == [(True, True)]
+        # blind without the backward scan (a scale so wide it says nothing)
+        r, ro, f = _sump_in(rng, 300, False, (0.0, 0.0), (120, 0.3))
+        wide = SeamSettings(backward_scale=10.0)
+        assert detect_out_of_seam({"left": r}, {"left": ro}, {"left": f}, settings=wide)[0] == []
+
+
+def test_first_lines_straying_in_coal_are_no_rock() -> None:
+    # A sump-in's first lines (the end ring, then the vane taking their chips) load the
+    # drum in another direction than the later ones: the trailing drum's y up to 0.05
+    # lower and x higher (fresh shift 37). Freely scored backwards that is 1.7 scales a
+    # revolution, an episode once averaged over nine; along the rock's direction it is
+    # none, even at twice that.
+    for seed in range(4):
+        rng = np.random.default_rng(50 + seed)
+        for stray in ((0.05, -0.05), (0.1, -0.1)):
+            r, ro, f = _sump_in(rng, 300, False, stray, None)
+            assert detect_out_of_seam({"left": r}, {"left": ro}, {"left": f})[0] == [], \
+                (seed, stray)
