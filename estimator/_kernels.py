@@ -293,6 +293,45 @@ def model_jacobians(x_p: np.ndarray, theta_p: np.ndarray, pv: np.ndarray, s_f: f
 
 
 @_jit
+def common_step_noise(x_f: np.ndarray, q_f: np.ndarray, common_idx: np.ndarray,
+                      common: np.ndarray, Qd: np.ndarray) -> bool:
+    r"""The drums' common-mode step noise (:attr:`EkfNoise.step_common`), in place.
+
+    ``common_idx[g]`` are the step states of drum ``g``'s cutting loads (F_x, F_y, T_c;
+    -1: none), ``common = (rho, floor)``. The block of those states' process noise
+    becomes :math:`(1 - \rho)\,\mathrm{diag}(q) + \rho\,(\sum q)\,u u^T` with
+    :math:`u = m / \sqrt{|m|^2 + m_0^2}`, ``m`` the steps' current values and
+    :math:`m_0` the floor: a share ``rho`` of the walks moves the drum's loads together,
+    in proportion to their levels (the chip's resistance scales every pick's force
+    alike). ``Qd[g]`` is that block less ``diag(q_f)`` (positive semidefinite as a
+    whole: :math:`|u| < 1`). Returns False (``Qd`` untouched) when ``rho`` is 0.
+    """
+    rho = common[0]
+    if rho == 0.0:
+        return False
+    floor2 = common[1] * common[1]
+    w = common_idx.shape[1]
+    for g in range(common_idx.shape[0]):
+        if common_idx[g, 0] < 0:
+            continue
+        norm2 = floor2
+        qsum = 0.0
+        for a in range(w):
+            s = common_idx[g, a]
+            norm2 += x_f[s] * x_f[s]
+            qsum += q_f[s]
+        for a in range(w):
+            sa = common_idx[g, a]
+            for b in range(w):
+                sb = common_idx[g, b]
+                v = rho * qsum * x_f[sa] * x_f[sb] / norm2
+                if a == b:
+                    v -= rho * q_f[sa]
+                Qd[g, a, b] = v
+    return True
+
+
+@_jit
 def discretise(x_p: np.ndarray, x_f: np.ndarray, A: np.ndarray, B: np.ndarray,
                f0: np.ndarray, theta: np.ndarray, omega: np.ndarray, dt: float,
                force_of: np.ndarray, order_of: np.ndarray, kind_of: np.ndarray,
@@ -300,14 +339,17 @@ def discretise(x_p: np.ndarray, x_f: np.ndarray, A: np.ndarray, B: np.ndarray,
                x_next: np.ndarray, Phi_pp: np.ndarray, Phi_pf: np.ndarray, Q_pp: np.ndarray,
                Q_pf: np.ndarray, Bt: np.ndarray, jf: np.ndarray, hf: np.ndarray,
                Adt: np.ndarray, Bf: np.ndarray, Jf: np.ndarray, M: np.ndarray,
-               work: np.ndarray) -> None:
+               work: np.ndarray, common_idx: np.ndarray, common: np.ndarray,
+               Qd: np.ndarray) -> None:
     r"""Discretised augmented model over one step (physical units), in place.
 
     Fills ``x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf`` (:func:`transition` describes
-    them) from the plant's linearisation ``A, B, f0`` at the step; ``hf, Adt, Bf, Jf,
-    M`` and ``work`` (:func:`rows_work`) are scratch.
+    them) and ``Qd`` (:func:`common_step_noise`, from ``x_f``) from the plant's
+    linearisation ``A, B, f0`` at the step; ``hf, Adt, Bf, Jf, M`` and ``work``
+    (:func:`rows_work`) are scratch.
     """
     n_f = x_f.shape[0]
+    use_common = common_step_noise(x_f, q_f, common_idx, common, Qd)
     compact_rows(theta, omega, dt, force_of, order_of, kind_of, drum_of, hf, jf, work)
     # jf = J(dt); then hf = H_f at mid-step (its J(dt/2), not needed, goes to Jf[0],
     # which is filled below)
@@ -358,6 +400,21 @@ def discretise(x_p: np.ndarray, x_f: np.ndarray, A: np.ndarray, B: np.ndarray,
             if a != 0.0:
                 for j in range(N_P):
                     M[i, j] += a * Bf[j, s]
+    if use_common:   # the drums' step blocks are Q_d + diag(q_f) there
+        w = common_idx.shape[1]
+        for g in range(common_idx.shape[0]):
+            if common_idx[g, 0] < 0:
+                continue
+            for a_ in range(w):
+                sa = common_idx[g, a_]
+                for b_ in range(w):
+                    sb = common_idx[g, b_]
+                    qd = Qd[g, a_, b_]
+                    for i in range(N_P):
+                        v = Bf[i, sa] * qd
+                        Q_pf[i, sb] += v * c_pf
+                        for j in range(N_P):
+                            M[i, j] += v * Bf[j, sb]
     for i in range(N_P):
         for j in range(N_P):
             Q_pp[i, j] = Qc_p[i, j] * dt + M[i, j] * c_pp
@@ -368,8 +425,9 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
                u_mid: np.ndarray, theta: np.ndarray, omega: np.ndarray, dt: float,
                pv: np.ndarray, force_of: np.ndarray, order_of: np.ndarray,
                kind_of: np.ndarray, drum_of: np.ndarray, q_f: np.ndarray,
-               Qc_p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                          np.ndarray, np.ndarray, np.ndarray]:
+               Qc_p: np.ndarray, common_idx: np.ndarray, common: np.ndarray,
+               Qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                        np.ndarray, np.ndarray, np.ndarray]:
     r"""Discretised augmented model over one step (physical units).
 
     Returns ``(x_p_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf)``; :math:`\Phi_{ff} = I`
@@ -398,7 +456,7 @@ def transition(x_p: np.ndarray, x_f: np.ndarray, theta_p: np.ndarray, s_f: float
                q_f, Qc_p, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf, np.empty(n_f),
                np.empty((N_P, N_P)), np.empty((N_P, n_f)), np.empty((N_P, n_f)),
                np.empty((N_P, max(n_f, 8))),
-               rows_work(force_of, order_of, kind_of, drum_of))
+               rows_work(force_of, order_of, kind_of, drum_of), common_idx, common, Qd)
     return x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, Bt, jf
 
 
@@ -407,7 +465,8 @@ def predict(xs: np.ndarray, P: np.ndarray, d: np.ndarray, x_next: np.ndarray,
             Phi_pp: np.ndarray, Phi_pf: np.ndarray, Q_pp: np.ndarray, Q_pf: np.ndarray,
             q_f: np.ndarray, dt: float, Bt: np.ndarray, jf: np.ndarray,
             force_of: np.ndarray, top: np.ndarray, JP: np.ndarray, rows: np.ndarray,
-            pp: np.ndarray) -> None:
+            pp: np.ndarray, use_common: bool, common_idx: np.ndarray,
+            Qd: np.ndarray) -> None:
     r"""Structured covariance prediction :math:`P \leftarrow \Phi P \Phi^T + Q` in scaled
     coordinates, in place on the full ``P`` (n, n).
 
@@ -466,6 +525,15 @@ def predict(xs: np.ndarray, P: np.ndarray, d: np.ndarray, x_next: np.ndarray,
             P[N_P + j, i] = v
     for s in range(n_f):
         P[N_P + s, N_P + s] += q_f[s] * dt / (d[N_P + s] * d[N_P + s])
+    if use_common:   # the drums' step blocks (common_step_noise); Qd is symmetric
+        for g in range(common_idx.shape[0]):
+            if common_idx[g, 0] < 0:
+                continue
+            for a in range(common_idx.shape[1]):
+                sa = N_P + common_idx[g, a]
+                for b in range(common_idx.shape[1]):
+                    sb = N_P + common_idx[g, b]
+                    P[sa, sb] += Qd[g, a, b] * dt / (d[sa] * d[sb])
     for i in range(N_P):
         xs[i] = x_next[i] / d[i]
 
@@ -707,7 +775,7 @@ def run_filter(
     theta_p0: np.ndarray, s_f0: float, u_mid0: np.ndarray, drum_theta0: np.ndarray,
     drum_omega0: np.ndarray, pv: np.ndarray,
     force_of: np.ndarray, order_of: np.ndarray, kind_of: np.ndarray, drum_of: np.ndarray,
-    q_f: np.ndarray, Qc_p: np.ndarray,
+    q_f: np.ndarray, Qc_p: np.ndarray, common_idx: np.ndarray, common: np.ndarray,
     step_ptr: np.ndarray, obs_group: np.ndarray, obs_tau: np.ndarray, obs_z: np.ndarray,
     group_kinds: np.ndarray, group_nk: np.ndarray, kind_sd: np.ndarray,
     strain_gain: np.ndarray, gate: np.ndarray, u_var: np.ndarray, f_var: np.ndarray,
@@ -789,6 +857,8 @@ def run_filter(
         force_start[force_of[s] + 1] = s + 1
     sq_u = np.sqrt(u_var)
     sq_f = np.sqrt(f_var)
+    Qd = np.zeros((common_idx.shape[0], common_idx.shape[1], common_idx.shape[1]))
+    use_common = common[0] != 0.0
     for k in range(k0, k1):
         if first and k == k0:
             top.fill(0.0)
@@ -807,14 +877,16 @@ def run_filter(
                 plant_drift(x_p, theta_p0, pv, s_f0, u_mid0, Minv, A, f0)
                 discretise(x_p, x_f, A, B, f0, drum_theta0, drum_omega0, dt,
                            force_of, order_of, kind_of, drum_of, q_f, Qc_p, x_next, Phi_pp,
-                           Phi_pf, Q_pp, Q_pf, Bt, jf, hf, Adt, Bf, Jf, Mw, work)
+                           Phi_pf, Q_pp, Q_pf, Bt, jf, hf, Adt, Bf, Jf, Mw, work,
+                           common_idx, common, Qd)
             else:
                 plant_drift(x_p, theta_p[k - 1], pv, s_f[k - 1], u_mid[k - 1], Minv, A, f0)
                 discretise(x_p, x_f, A, B, f0, drum_theta[k - 1], drum_omega[k - 1], dt,
                            force_of, order_of, kind_of, drum_of, q_f, Qc_p, x_next, Phi_pp,
-                           Phi_pf, Q_pp, Q_pf, Bt, jf, hf, Adt, Bf, Jf, Mw, work)
+                           Phi_pf, Q_pp, Q_pf, Bt, jf, hf, Adt, Bf, Jf, Mw, work,
+                           common_idx, common, Qd)
             predict(xs, P, d, x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, q_f, dt, Bt, jf,
-                    force_of, top, JP, rows, pp)
+                    force_of, top, JP, rows, pp, use_common, common_idx, Qd)
         compact_rows(drum_theta[k], drum_omega[k], 0.0, force_of, order_of, kind_of,
                      drum_of, hk, hbar, work)
         if store:

@@ -40,6 +40,17 @@ MAX_ROWS = 24
 #: a step at the default design, so the last ~150 s of a log are not filtered twice (and
 #: an 8-hour shift stays well under 2 GB).
 STORE_BUDGET = 384 * 2**20
+#: Level of a drum's cutting loads [N, N m] below which their common-mode step noise
+#: (:attr:`EkfNoise.step_common`) fades: a drum out of the coal has no direction to
+#: scale along (cutting drums carry 15-60 kN).
+COMMON_FLOOR = 2e3
+#: The loads of each drum whose steps share the common mode, (F_y, T_c) of the left and
+#: the right drum (FORCE_NAMES indices). F_x is left out: the leading drum's F_x carries
+#: a broadband part of its own (0.6-1.2 Hz, off the drum orders: its first principal
+#: component with F_y and T_c lies 25-57 deg off their levels' direction on seeds 1, 5
+#: and 202, the trailing drum's 7-13 deg), and with it in the mode F_xr's smoother RMSE
+#: rose 0.82 -> 0.95 % (seed 1) and 0.95 -> 1.13 % (seed 5).
+COMMON_LOADS = ((4, 6), (5, 7))
 
 ProgressFn = Callable[[float, float], None]
 
@@ -91,6 +102,13 @@ class Engine:
         picks = np.isin(self.order_of, pick_orders(params.drum)) & (self.kind_of > 0)
         picks &= np.array(noise.pick_lines)[self.force_of]
         self.q_f = np.where(picks, noise.pick_density ** 2, self.q_f)
+        # the step states of each drum's cutting loads (-1: a load without a step)
+        self.common_idx = np.full((2, len(COMMON_LOADS[0])), -1, dtype=np.int64)
+        for g, loads in enumerate(COMMON_LOADS):
+            idx = [np.flatnonzero((self.force_of == f) & (self.kind_of == 0)) for f in loads]
+            if all(i.size == 1 for i in idx):
+                self.common_idx[g] = [int(i[0]) for i in idx]
+        self.common = np.array([noise.step_common, COMMON_FLOOR])
         # Plant process noise: the known inputs are measured with noise (0.5-1 % of full
         # scale, sampled at their rate), which enters as process noise through G; plus a
         # small density for the paper model's omissions.
@@ -181,6 +199,7 @@ class Engine:
             prob.theta_p[i0:i1], prob.s_f[i0:i1], prob.u_mid[i0:i1], prob.u_k[i0:i1],
             prob.drum_theta[i0:i1], prob.drum_omega[i0:i1], *prob.inputs_before(i0), self.pv,
             self.force_of, self.order_of, self.kind_of, self.drum_of, self.q_f, Qc,
+            self.common_idx, self.common,
             ptr - o0, prob.obs_group[o0:o1], prob.obs_tau[o0:o1], prob.obs_z[o0:o1],
             self.group_kinds, self.group_nk, self.kind_sd, self.strain_gain, self.gate,
             self.u_var, self.f_var, self.noise.max_gated, self.gate_run, prob.u_rate[i0:i1],

@@ -102,6 +102,11 @@ class EkfNoise:
         to every design (the designs' internal models, steps and lacing harmonics, stay
         as they are), for the forces whose chips start full at each pick.
     pick_density : random-walk density of each pick line's coefficients [N/sqrt(s)].
+    step_common : share of each drum's cutting-load step walks (F_x, F_y, T_c) that moves
+        the three together, in proportion to their current levels (the hardness and
+        the chip scale every pick's force of a drum alike); 0 leaves them independent.
+        The block's trace stays that of ``step_density`` (``estimator._kernels``,
+        :func:`common_step_noise`).
     gate_probability : a channel group's update is rejected when its NIS exceeds the
         chi-square quantile of this tail probability ...
     max_gated : ... unless it was rejected in each of the last ``max_gated`` steps: a
@@ -116,6 +121,7 @@ class EkfNoise:
     residual_time: float = 0.005
     pick_lines: tuple[bool, ...] = (False,) * 8
     pick_density: float = 10.0
+    step_common: float = 0.0
     gate_probability: float = 1e-9
     max_gated: int = 5
 
@@ -130,6 +136,8 @@ class EkfNoise:
             raise ValueError(f"EkfNoise.pick_lines needs {len(FORCE_NAMES)} values")
         if not (self.pick_density > 0 and math.isfinite(self.pick_density)):
             raise ValueError("EkfNoise.pick_density must be positive")
+        if not (0.0 <= self.step_common < 1.0):
+            raise ValueError("EkfNoise.step_common must lie in [0, 1)")
         if not (0.0 <= self.harmonic_rolloff <= 4.0):
             raise ValueError("EkfNoise.harmonic_rolloff must lie in [0, 4]")
         if self.max_gated < 0:
@@ -151,6 +159,21 @@ DEFAULT_TUNING = EkfNoise(
 #: cutting loads the same worst (T_cl 0.91 -> 0.65 % on seed 5) for 12-30 more states.
 #: ``pick_density`` 3-30 N/sqrt(s): 0.96-0.99 % on seed 6, flat.
 PICK_LINES = (False,) * 4 + (True, True) + (False,) * 2
+
+#: The harmonic-7 designs' common mode of each drum's F_y and T_c steps
+#: (:attr:`EkfNoise.step_common`; helper acc5). In the simulated forces the drum's slow
+#: content off its orders (0.05-0.6 Hz) is one scaling of its levels: the first
+#: principal component of (F_x, F_y, T_c), each in % of its mean, holds 84-98 % of the
+#: variance and lies within 4 deg of the levels' direction (seeds 1, 5, 202, both
+#: drums); F_y against T_c correlates -0.93 to -0.99 there and up to 1.2 Hz. Chosen on
+#: the tuning seeds 1, 4, 5 and 6 (harmonic7, smoother worst; F_yl): 0 -> 0.885 0.890
+#: 0.960 0.978 % (0.88 0.89 0.96 0.98); 0.5: 0.864 0.873 0.955 0.962; 0.8: 0.845 0.856
+#: 0.951 0.945; 0.95: 0.829 0.839 0.953 0.927 (0.83 0.84 0.91 0.93; seed 5's worst is
+#: then F_xr, 0.95 %, untouched); 0.98-0.99 the same within 0.01. The F_y and T_c steps'
+#: density x0.7 or x1.4 with it: no better, x2 worse. Fresh seeds 200-211 (not tuned on)
+#: 1.07 1.06 1.25 0.89 1.05 1.01 0.89 1.00 1.05 1.12 0.96 1.03 % -> 1.00 0.99 1.13 0.86
+#: 0.99 0.94 0.85 0.94 0.97 1.06 0.91 0.95 %.
+STEP_COMMON = 0.95
 
 #: Per design, tuned once with ``benchmarks/tune_noise.py`` on `plain-coal` seed 1 (the
 #: harmonic-7 designs' cutting loads and offset-sine then on seeds 1, 4, 5 and 6; never
@@ -207,7 +230,8 @@ TUNING: dict[str, EkfNoise] = {
     "harmonic7": EkfNoise(step_density=(1e4, 1e4) + (1.4e3,) * 6,
                           harmonic_density=(2e2,) * 8, harmonic_rolloff=1.5,
                           force_residual=(2e3, 2e3) + (1.125e3,) * 6, residual_time=0.02,
-                          plant_accel_density=3e-3, pick_lines=PICK_LINES),
+                          plant_accel_density=3e-3, pick_lines=PICK_LINES,
+                          step_common=STEP_COMMON),
     # step-only normal forces must follow the skids' share of the drum ripple (normal
     # steps 3e4-3e5 all give worst 1.13 %, mean 0.77-0.78 % with cutting steps 2e3 and
     # the earlier residual and harmonics)
@@ -215,7 +239,7 @@ TUNING: dict[str, EkfNoise] = {
                                       harmonic_density=(2e2,) * 8, harmonic_rolloff=1.5,
                                       force_residual=(2e3, 2e3) + (1.125e3,) * 6,
                                       residual_time=0.02, plant_accel_density=3e-3,
-                                      pick_lines=PICK_LINES),
+                                      pick_lines=PICK_LINES, step_common=STEP_COMMON),
     "harmonic7-odd": EkfNoise(step_density=(1e5, 1e5) + (1e4,) * 6,
                               harmonic_density=(1e2,) * 8),
 }

@@ -43,6 +43,7 @@ class FilterpyEngine(Engine):
         work = K.rows_work(self.force_of, self.order_of, self.kind_of, self.drum_of)
         vec = np.empty((3, 8))
         prods = np.empty((6, 8, 8))
+        Qd = np.zeros((2,) + (self.common_idx.shape[1],) * 2)
         for prob in chunks:
             out = self._new_output(prob)
             mid = prob.n // 2
@@ -53,7 +54,8 @@ class FilterpyEngine(Engine):
                     x_f = ekf.x[N_STATE:] * d[N_STATE:]
                     x_next, Phi_pp, Phi_pf, Q_pp, Q_pf, _, _ = K.transition(
                         x_p, x_f, *prob.inputs_before(i), self.grid.dt, self.pv,
-                        self.force_of, self.order_of, self.kind_of, self.drum_of, self.q_f, Qc)
+                        self.force_of, self.order_of, self.kind_of, self.drum_of, self.q_f, Qc,
+                        self.common_idx, self.common, Qd)
                     Phi = np.eye(n)
                     Phi[:N_STATE, :N_STATE] = Phi_pp
                     Phi[:N_STATE, N_STATE:] = Phi_pf
@@ -61,7 +63,13 @@ class FilterpyEngine(Engine):
                     Q[:N_STATE, :N_STATE] = Q_pp
                     Q[:N_STATE, N_STATE:] = Q_pf
                     Q[N_STATE:, :N_STATE] = Q_pf.T
-                    Q[N_STATE:, N_STATE:] = np.diag(self.q_f * self.grid.dt)
+                    Qff = np.diag(self.q_f)
+                    if self.common[0] != 0.0:   # the drums' common-mode steps
+                        for g in range(2):
+                            ix = self.common_idx[g]
+                            if ix[0] >= 0:
+                                Qff[np.ix_(ix, ix)] += Qd[g]
+                    Q[N_STATE:, N_STATE:] = Qff * self.grid.dt
                     Dinv = 1.0 / d
                     ekf.F = Phi * d[None, :] * Dinv[:, None]
                     ekf.Q = Q * Dinv[:, None] * Dinv[None, :]
