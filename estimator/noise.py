@@ -29,6 +29,17 @@ drum's F_yl (measured on seeds 1-6 and 11-13):
   above 10 Hz not at all), where the true moment has its content (7.7 kN m at
   0.5-2 Hz, 5.6 at 2-5 Hz): no model of the moment's smoothness removes it.
 
+What is left of F_yl's error is broadband, not drum-locked: on fresh seed 202, whose
+F_yl mean is only 16.7 kN, it was 1.25 % (209 N, no more in newtons than on other
+seeds), in the bands 0-0.1, 0.1-0.4, 0.4-1.1, 1.1-1.9, 1.9-5 and 5-25 Hz 0.23, 0.43,
+0.64, 0.58, 0.63 and 0.43 % (the drum turns at 0.74 Hz). Below about 1 Hz a drum's
+cutting loads fluctuate together, as one scaling of their levels (see
+:data:`STEP_COMMON`); with the F_y and T_c steps sharing that common mode those bands
+went to 0.22, 0.36, 0.50, 0.54, 0.61 and 0.42 % (1.25 -> 1.13 %, 209 -> 189 N). Carrying the common mode into the drum orders 2 and 4
+as well (their coefficients scaling with the steps, helper acc5, not kept) made the
+tuning seeds' worst 0.01-0.07 % higher: the harmonics' extra walk costs more than the
+shared scale gains.
+
 The same transducer sets F_yl's mean error over a log: the mean of its white noise
 over the 97 s steady span of `plain-coal` (sd 20 N m, 9 N of F_yl, 0.03-0.04 % of its
 mean) goes into F_yl through the arm's moment balance, alike in every design (seed 13:

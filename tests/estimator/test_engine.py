@@ -263,3 +263,57 @@ def test_gates_are_the_chi2_quantiles_of_each_row_count(params: ShearerParams,
     p = NOISE.gate_probability
     want = [np.inf] + [float(chi2.isf(p, m)) if gating else np.inf for m in range(1, 25)]
     np.testing.assert_array_equal(eng.gate, want)
+
+
+def test_common_step_noise_is_a_shared_walk_along_the_levels() -> None:
+    """EkfNoise.step_common: each drum's (F_y, T_c) step block becomes
+    (1 - rho) diag(q) + rho sum(q) u u^T with u along the steps' levels (faded below
+    the floor); it keeps the block's trace, is positive semidefinite, and is nothing at
+    rho = 0."""
+    from estimator._kernels import common_step_noise
+
+    q_f = np.array([4.0e6, 1.0e6, 2.0e6, 3.0e6, 5.0e6])
+    x_f = np.array([-1.7e4, 9.0, 2.5e4, 4.3e4, -5.0e4])
+    idx = np.array([[0, 2], [3, 4]], dtype=np.int64)
+    Qd = np.full((2, 2, 2), np.nan)
+    assert not common_step_noise(x_f, q_f, idx, np.array([0.0, 2e3]), Qd)
+    assert np.isnan(Qd).all()
+    rho = 0.95
+    assert common_step_noise(x_f, q_f, idx, np.array([rho, 2e3]), Qd)
+    for g in range(2):
+        q = q_f[idx[g]]
+        block = np.diag(q) + Qd[g]
+        m = x_f[idx[g]]
+        u = m / np.sqrt(m @ m + 2e3 ** 2)
+        assert_close(block, (1 - rho) * np.diag(q) + rho * q.sum() * np.outer(u, u),
+                     rtol=1e-12)
+        assert np.trace(block) <= q.sum() * (1 + 1e-12)
+        assert np.linalg.eigvalsh(block).min() > 0
+        assert np.sign(block[0, 1]) == np.sign(m[0] * m[1])
+
+
+def test_common_step_noise_matches_filterpy_step_for_step(params: ShearerParams,
+                                                          synthetic) -> None:  # type: ignore[no-untyped-def]
+    """With step_common the drums' F_y, T_c steps walk together; the engine still matches
+    the filterpy reference step for step (relative 1e-9), and the filter differs from
+    the independent walks'."""
+    span, _, grid = synthetic
+    short = Grid(grid.t0_ns, grid.dt, 120)
+    prob = build_problem(span, short, 0, 120, stiction_speed=params.skids.stiction_speed)
+    design = DESIGNS["harmonic7-step-normal"]
+    noise = dataclasses.replace(NOISE, step_common=0.9)
+    ours = Engine(params, design, noise, short, params.strain.as_array(), gating=False)
+    assert (ours.common_idx >= 0).all()
+    assert set(ours.force_of[ours.common_idx.ravel()]) == {4, 5, 6, 7}
+    assert (ours.kind_of[ours.common_idx.ravel()] == 0).all()
+    ref = FilterpyEngine(params, design, noise, short, params.strain.as_array())
+    a = next(ours.filter(iter([prob])))
+    b = next(ref.filter(iter([prob])))
+    scale = np.abs(b.forces).max(axis=0)
+    assert_close(a.forces / scale, b.forces / scale, rtol=0, atol=1e-9)
+    assert_close(a.sigma, b.sigma, rtol=1e-9)
+    assert_close(ours.Pff, ref.Pff, rtol=0, atol=1e-9 * np.abs(ref.Pff).max())
+    plain = Engine(params, design, NOISE, short, params.strain.as_array(), gating=False)
+    c = next(plain.filter(iter([prob])))
+    assert np.abs(ours.Pff - plain.Pff).max() > 1e-6 * np.abs(plain.Pff).max()
+    assert np.abs(a.forces - c.forces).max() > 0

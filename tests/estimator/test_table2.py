@@ -22,11 +22,16 @@ What is asserted, with its tolerance:
 - the smoother below the filter for every force in every design that carries sinusoids
   (the step design's random walks follow the drum harmonics almost as fast as they are
   measured, so its smoother gains little: on seed 3 it loses 0.01-0.04 % on F_xr, F_yr);
-- the harmonic-7 designs' worst smoother RMSE within the issue's 1.25 % (measured 1.03,
-  0.98, 1.06, 0.84, 1.09 % on seeds 2, 3, 11, 12, 13, always F_yl, the trailing drum's
-  vertical force, once its residual held the drum's pick lines (estimator/noise.py,
-  ``pick_lines``); 1.09, 1.20, 1.22, 1.19, 1.35 % before, when 0.88 % of seed 13's
-  F_yl mean lay beyond drum order 15, at the picks' passing orders 16, 34 and 36).
+- the harmonic-7 designs' worst smoother RMSE within the issue's 1.25 % (harmonic7
+  measured 0.96, 0.92, 1.00, 0.80, 1.04 % on seeds 2, 3, 11, 12, 13, F_yl, the trailing
+  drum's vertical force, but T_cl on seed 12, since each drum's F_y and T_c steps share
+  a common mode (estimator/noise.py, ``STEP_COMMON``; 1.03, 0.98, 1.06, 0.84, 1.09 %
+  before, all F_yl, measured once after it was chosen on the tuning seeds), and
+  1.09, 1.20, 1.22, 1.19, 1.35 % before the residual held the drum's pick lines
+  (``pick_lines``), when 0.88 % of seed 13's F_yl mean lay beyond drum order 15, at the
+  picks' passing orders 16, 34 and 36). Fresh seed 202, whose F_yl mean is only
+  16.7 kN, reached 1.251 % (harmonic7-step-normal 1.264 %) without the common mode,
+  1.129 (1.140) % with it.
 """
 
 from __future__ import annotations
