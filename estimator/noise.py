@@ -29,6 +29,17 @@ drum's F_yl (measured on seeds 1-6 and 11-13):
   above 10 Hz not at all), where the true moment has its content (7.7 kN m at
   0.5-2 Hz, 5.6 at 2-5 Hz): no model of the moment's smoothness removes it.
 
+What is left of F_yl's error is broadband, not drum-locked: on fresh seed 202, whose
+F_yl mean is only 16.7 kN, it was 1.25 % (209 N, no more in newtons than on other
+seeds), in the bands 0-0.1, 0.1-0.4, 0.4-1.1, 1.1-1.9, 1.9-5 and 5-25 Hz 0.23, 0.43,
+0.64, 0.58, 0.63 and 0.43 % (the drum turns at 0.74 Hz). Below about 1 Hz a drum's
+cutting loads fluctuate together, as one scaling of their levels (see
+:data:`STEP_COMMON`); with the F_y and T_c steps sharing that common mode those bands
+went to 0.22, 0.36, 0.50, 0.54, 0.61 and 0.42 % (1.25 -> 1.13 %, 209 -> 189 N). Carrying the common mode into the drum orders 2 and 4
+as well (their coefficients scaling with the steps, helper acc5, not kept) made the
+tuning seeds' worst 0.01-0.07 % higher: the harmonics' extra walk costs more than the
+shared scale gains.
+
 The same transducer sets F_yl's mean error over a log: the mean of its white noise
 over the 97 s steady span of `plain-coal` (sd 20 N m, 9 N of F_yl, 0.03-0.04 % of its
 mean) goes into F_yl through the arm's moment balance, alike in every design (seed 13:
@@ -102,6 +113,11 @@ class EkfNoise:
         to every design (the designs' internal models, steps and lacing harmonics, stay
         as they are), for the forces whose chips start full at each pick.
     pick_density : random-walk density of each pick line's coefficients [N/sqrt(s)].
+    step_common : share of each drum's cutting-load step walks (F_x, F_y, T_c) that moves
+        the three together, in proportion to their current levels (the hardness and
+        the chip scale every pick's force of a drum alike); 0 leaves them independent.
+        The block's trace stays that of ``step_density`` (``estimator._kernels``,
+        :func:`common_step_noise`).
     gate_probability : a channel group's update is rejected when its NIS exceeds the
         chi-square quantile of this tail probability ...
     max_gated : ... unless it was rejected in each of the last ``max_gated`` steps: a
@@ -116,6 +132,7 @@ class EkfNoise:
     residual_time: float = 0.005
     pick_lines: tuple[bool, ...] = (False,) * 8
     pick_density: float = 10.0
+    step_common: float = 0.0
     gate_probability: float = 1e-9
     max_gated: int = 5
 
@@ -130,6 +147,8 @@ class EkfNoise:
             raise ValueError(f"EkfNoise.pick_lines needs {len(FORCE_NAMES)} values")
         if not (self.pick_density > 0 and math.isfinite(self.pick_density)):
             raise ValueError("EkfNoise.pick_density must be positive")
+        if not (0.0 <= self.step_common < 1.0):
+            raise ValueError("EkfNoise.step_common must lie in [0, 1)")
         if not (0.0 <= self.harmonic_rolloff <= 4.0):
             raise ValueError("EkfNoise.harmonic_rolloff must lie in [0, 4]")
         if self.max_gated < 0:
@@ -151,6 +170,21 @@ DEFAULT_TUNING = EkfNoise(
 #: cutting loads the same worst (T_cl 0.91 -> 0.65 % on seed 5) for 12-30 more states.
 #: ``pick_density`` 3-30 N/sqrt(s): 0.96-0.99 % on seed 6, flat.
 PICK_LINES = (False,) * 4 + (True, True) + (False,) * 2
+
+#: The harmonic-7 designs' common mode of each drum's F_y and T_c steps
+#: (:attr:`EkfNoise.step_common`; helper acc5). In the simulated forces the drum's slow
+#: content off its orders (0.05-0.6 Hz) is one scaling of its levels: the first
+#: principal component of (F_x, F_y, T_c), each in % of its mean, holds 84-98 % of the
+#: variance and lies within 4 deg of the levels' direction (seeds 1, 5, 202, both
+#: drums); F_y against T_c correlates -0.93 to -0.99 there and up to 1.2 Hz. Chosen on
+#: the tuning seeds 1, 4, 5 and 6 (harmonic7, smoother worst; F_yl): 0 -> 0.885 0.890
+#: 0.960 0.978 % (0.88 0.89 0.96 0.98); 0.5: 0.864 0.873 0.955 0.962; 0.8: 0.845 0.856
+#: 0.951 0.945; 0.95: 0.829 0.839 0.953 0.927 (0.83 0.84 0.91 0.93; seed 5's worst is
+#: then F_xr, 0.95 %, untouched); 0.98-0.99 the same within 0.01. The F_y and T_c steps'
+#: density x0.7 or x1.4 with it: no better, x2 worse. Fresh seeds 200-211 (not tuned on)
+#: 1.07 1.06 1.25 0.89 1.05 1.01 0.89 1.00 1.05 1.12 0.96 1.03 % -> 1.00 0.99 1.13 0.86
+#: 0.99 0.94 0.85 0.94 0.97 1.06 0.91 0.95 %.
+STEP_COMMON = 0.95
 
 #: Per design, tuned once with ``benchmarks/tune_noise.py`` on `plain-coal` seed 1 (the
 #: harmonic-7 designs' cutting loads and offset-sine then on seeds 1, 4, 5 and 6; never
@@ -207,7 +241,8 @@ TUNING: dict[str, EkfNoise] = {
     "harmonic7": EkfNoise(step_density=(1e4, 1e4) + (1.4e3,) * 6,
                           harmonic_density=(2e2,) * 8, harmonic_rolloff=1.5,
                           force_residual=(2e3, 2e3) + (1.125e3,) * 6, residual_time=0.02,
-                          plant_accel_density=3e-3, pick_lines=PICK_LINES),
+                          plant_accel_density=3e-3, pick_lines=PICK_LINES,
+                          step_common=STEP_COMMON),
     # step-only normal forces must follow the skids' share of the drum ripple (normal
     # steps 3e4-3e5 all give worst 1.13 %, mean 0.77-0.78 % with cutting steps 2e3 and
     # the earlier residual and harmonics)
@@ -215,7 +250,7 @@ TUNING: dict[str, EkfNoise] = {
                                       harmonic_density=(2e2,) * 8, harmonic_rolloff=1.5,
                                       force_residual=(2e3, 2e3) + (1.125e3,) * 6,
                                       residual_time=0.02, plant_accel_density=3e-3,
-                                      pick_lines=PICK_LINES),
+                                      pick_lines=PICK_LINES, step_common=STEP_COMMON),
     "harmonic7-odd": EkfNoise(step_density=(1e5, 1e5) + (1e4,) * 6,
                               harmonic_density=(1e2,) * 8),
 }
