@@ -113,9 +113,10 @@ class EkfNoise:
         to every design (the designs' internal models, steps and lacing harmonics, stay
         as they are), for the forces whose chips start full at each pick.
     pick_density : random-walk density of each pick line's coefficients [N/sqrt(s)].
-    step_common : share of each drum's cutting-load step walks (F_x, F_y, T_c) that moves
-        the three together, in proportion to their current levels (the hardness and
-        the chip scale every pick's force of a drum alike); 0 leaves them independent.
+    step_common : share of each drum's cutting-load step walks (F_y and T_c:
+        ``estimator.engine.COMMON_LOADS``; F_x is left out) that moves them together, in
+        proportion to their current levels (the hardness and the chip scale every pick's
+        force of a drum alike); 0 leaves them independent.
         The block's trace stays that of ``step_density`` (``estimator._kernels``,
         :func:`common_step_noise`).
     gate_probability : a channel group's update is rejected when its NIS exceeds the
