@@ -652,6 +652,10 @@ def _late_sump_in(zs: ComplexArray, zs3: ComplexArray | None, e: NDArray[np.floa
     taken so, tuning shift 2.) Where a line is not whole at the sump-in's end, the level
     the full web starts from adds the rest for the picks found here.
     """
+    # what the sump-in tells of the found picks' lines is the report's too
+    keep = e >= st.sump_engagement
+    if int(keep.sum()) >= st.min_sump_revs:
+        _relabel(zs[keep], e[keep], picks, known, lost, var, kappa, st)
     before: list[PickFailure] = []       # lost before the window, lines engaging in it
     for _ in range(4):
         found = _sump_in(zs, zs3, e, picks, known + before, var, kappa, st,
@@ -793,8 +797,9 @@ _MAX_UNCERTAIN_LINES = 3
 
 
 def _known_lines(zs: ComplexArray, e: NDArray[np.float64], picks: LacingPicks,
-                 known: list[PickFailure], var: float, kappa: _Kappa,
-                 st: PickSettings) -> NDArray[np.int64]:
+                 known: list[PickFailure], var: float, kappa: _Kappa, st: PickSettings,
+                 lines: dict[int, list[tuple[int, float]]] | None = None,
+                 ) -> NDArray[np.int64]:
     """The picks (so the lines) the found picks ``known`` stand for in a sump-in.
 
     A found pick's line is uncertain where its candidates sit on different lines (vane
@@ -803,16 +808,17 @@ def _known_lines(zs: ComplexArray, e: NDArray[np.float64], picks: LacingPicks,
     on the right one the series is flat but for the sump-in's own steps. So each
     combination of candidates (whose lines engage within the sump-in) is tried and the
     one whose corrected series steps explain best, weighed with the candidates'
-    probabilities, is used.
+    probabilities, is used. ``lines``, when given, receives each uncertain pick's
+    candidates with their probabilities given the sump-in (by its place in ``known``).
     """
     chosen = [pf.pick_index for pf in known]
     options: list[list[tuple[int, float]]] = []
     where: list[int] = []
     for i, pf in enumerate(known):
         cands = [(c, p) for c, p in pf.candidates] or [(pf.pick_index, 1.0)]
-        lines = {float(picks.start[c]) for c, _ in cands}
+        starts = {float(picks.start[c]) for c, _ in cands}
         ends = max(float(picks.start[c] + picks.width[c]) for c, _ in cands)
-        if len(lines) > 1 and ends > float(e.min()):
+        if len(starts) > 1 and ends > float(e.min()):
             options.append(cands)
             where.append(i)
     if not options:
@@ -822,7 +828,7 @@ def _known_lines(zs: ComplexArray, e: NDArray[np.float64], picks: LacingPicks,
     options = [options[k] for k in order]
     where = [where[k] for k in order]
     var_s = max(_noise_var(zs), 0.5 * var)
-    best, best_cost = chosen, math.inf
+    tried: list[tuple[list[int], float]] = []
     for combo in itertools.product(*options):
         trial = list(chosen)
         prior = 0.0
@@ -833,10 +839,42 @@ def _known_lines(zs: ComplexArray, e: NDArray[np.float64], picks: LacingPicks,
             continue
         j = np.array(trial, dtype=np.int64)
         x = zs + unengaged(picks, e)[:, j] @ picks.step(1)[j]
-        cost = _piecewise_cost(x, var_s, kappa, st) - 2.0 * prior
-        if cost < best_cost:
-            best, best_cost = trial, cost
+        tried.append((trial, _piecewise_cost(x, var_s, kappa, st) - 2.0 * prior))
+    if not tried:
+        return np.array(chosen, dtype=np.int64)
+    best = min(tried, key=lambda tc: tc[1])[0]
+    if lines is not None:
+        # each uncertain pick's candidates weighed by the combinations holding them
+        # (the cost is -2 log of the likelihood times the prior, up to a constant)
+        low = min(c for _, c in tried)
+        w = [math.exp(-(c - low) / 2.0) for _, c in tried]
+        total = sum(w)
+        for i in where:
+            mass: dict[int, float] = {}
+            for (trial, _), wk in zip(tried, w, strict=True):
+                mass[trial[i]] = mass.get(trial[i], 0.0) + wk / total
+            lines[i] = sorted(mass.items(), key=lambda cp: -cp[1])
     return np.array(best, dtype=np.int64)
+
+
+def _relabel(zs: ComplexArray, e: NDArray[np.float64], picks: LacingPicks,
+             known: list[PickFailure], lost: set[int], var: float, kappa: _Kappa,
+             st: PickSettings) -> None:
+    """Update the found picks ``known`` whose line a sump-in told (:func:`_known_lines`):
+    their candidates' probabilities, and the pick reported where the sump-in favours
+    another candidate still on the drum (``lost`` updated)."""
+    lines: dict[int, list[tuple[int, float]]] = {}
+    _known_lines(zs, e, picks, known, var, kappa, st, lines)
+    for i, cands in lines.items():
+        pf = known[i]
+        new, prob = cands[0]
+        if new != pf.pick_index and new in lost:
+            continue
+        lost.discard(pf.pick_index)
+        lost.add(new)
+        pf.pick_index = new
+        pf.pick_index_probability = prob
+        pf.candidates = [(c, p) for c, p in cands[:3] if p > 0.01]
 
 
 def _events(drum: str, onset: int, detect: int, step: complex, var_step: float,

@@ -17,6 +17,7 @@ from report.picks import (
     PickFailure,
     PickSettings,
     _Kappa,
+    _relabel,
     _sump_in,
     detect_pick_failures,
     unengaged,
@@ -259,6 +260,28 @@ def test_sump_in_adds_back_the_found_picks_of_lines_not_yet_engaged(
         _, xs, _, _, steps = found
         assert [abs(s.onset - 50) <= 2 for s in steps] == [True], f"prior {prior}"
         assert_close(xs[:40].mean(), _lost(picks, 26), rtol=0, atol=0.005)
+
+
+def test_sump_in_tells_a_found_picks_line_for_the_report(picks: LacingPicks) -> None:
+    # Found on the full web as pick 24 (0.6) or 26 (0.4), one line apart (0.88 and 0.94
+    # of the web): a sump-in's raw imbalance grows by the pick's share where its line
+    # engages, and the report takes the line it shows (the pick index right for 3 more
+    # of the 148 losses of the tuning and development shifts, no detection changed).
+    st = PickSettings()
+    n = 100
+    e = np.linspace(0.8, 1.0, n, endpoint=False)
+    seen = 1.0 - unengaged(picks, e)
+    for true in (26, 24):
+        rng = np.random.default_rng(54 + true)
+        z = complex_noise(rng, n, 0.006) + _lost(picks, true) * seen[:, true]
+        known = [PickFailure("right", 0, 0, _lost(picks, 24), 100.0, 0.01, 1.0, 24, 0.6,
+                             [(24, 0.6), (26, 0.4)])]
+        lost = {24}
+        kappa = _Kappa(np.concatenate(([0j], np.cumsum(z))), 0.006 ** 2, st)
+        _relabel(z, e, picks, known, lost, 0.006 ** 2, kappa, st)
+        assert known[0].pick_index == true and lost == {true}, true
+        assert known[0].pick_index_probability > 0.99
+        assert known[0].candidates[0][0] == true
 
 
 def test_sump_in_adds_no_event_on_a_drum_with_a_deep_line_lost(picks: LacingPicks) -> None:
