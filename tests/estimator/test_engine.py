@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from estimator.engine import Engine, _store_bytes
-from estimator.noise import DEFAULT_TUNING
+from estimator.noise import DEFAULT_TUNING, EkfNoise
 from estimator.problem import Grid, build_problem
 from estimator.reference import FilterpyEngine
 from model.params import ShearerParams
@@ -41,13 +41,15 @@ def chunks(span, grid, params, sizes=(200, 250)):  # type: ignore[no-untyped-def
             for a, b in itertools.pairwise(bounds)]
 
 
-def test_engine_matches_filterpy_step_for_step(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
+def _matches_filterpy(params: ShearerParams, synthetic, noise: EkfNoise):  # type: ignore[no-untyped-def]
+    """Filter 120 steps with our engine and the filterpy reference on the same model and
+    check they agree step for step (relative 1e-9); our engine, its result, the problem."""
     span, _, grid = synthetic
     short = Grid(grid.t0_ns, grid.dt, 120)
     prob = build_problem(span, short, 0, 120, stiction_speed=params.skids.stiction_speed)
     design = DESIGNS["harmonic7-step-normal"]
-    ours = Engine(params, design, NOISE, short, params.strain.as_array(), gating=False)
-    ref = FilterpyEngine(params, design, NOISE, short, params.strain.as_array())
+    ours = Engine(params, design, noise, short, params.strain.as_array(), gating=False)
+    ref = FilterpyEngine(params, design, noise, short, params.strain.as_array())
     a = next(ours.filter(iter([prob])))
     b = next(ref.filter(iter([prob])))
     scale = np.abs(b.forces).max(axis=0)
@@ -55,6 +57,11 @@ def test_engine_matches_filterpy_step_for_step(params: ShearerParams, synthetic)
     assert_close(a.sigma, b.sigma, rtol=1e-9)
     assert_close(ours.Pff, ref.Pff, rtol=0, atol=1e-9 * np.abs(ref.Pff).max())
     assert_close(ours.xs, ref.xs, rtol=0, atol=1e-9 * np.abs(ref.xs).max())
+    return ours, a, short, prob
+
+
+def test_engine_matches_filterpy_step_for_step(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
+    _matches_filterpy(params, synthetic, NOISE)
 
 
 def test_pick_lines_are_shaping_states_of_their_forces(params: ShearerParams,
@@ -297,22 +304,12 @@ def test_common_step_noise_matches_filterpy_step_for_step(params: ShearerParams,
     """With step_common the drums' F_y, T_c steps walk together; the engine still matches
     the filterpy reference step for step (relative 1e-9), and the filter differs from
     the independent walks'."""
-    span, _, grid = synthetic
-    short = Grid(grid.t0_ns, grid.dt, 120)
-    prob = build_problem(span, short, 0, 120, stiction_speed=params.skids.stiction_speed)
-    design = DESIGNS["harmonic7-step-normal"]
-    noise = dataclasses.replace(NOISE, step_common=0.9)
-    ours = Engine(params, design, noise, short, params.strain.as_array(), gating=False)
+    ours, a, short, prob = _matches_filterpy(params, synthetic,
+                                             dataclasses.replace(NOISE, step_common=0.9))
     assert (ours.common_idx >= 0).all()
     assert set(ours.force_of[ours.common_idx.ravel()]) == {4, 5, 6, 7}
     assert (ours.kind_of[ours.common_idx.ravel()] == 0).all()
-    ref = FilterpyEngine(params, design, noise, short, params.strain.as_array())
-    a = next(ours.filter(iter([prob])))
-    b = next(ref.filter(iter([prob])))
-    scale = np.abs(b.forces).max(axis=0)
-    assert_close(a.forces / scale, b.forces / scale, rtol=0, atol=1e-9)
-    assert_close(a.sigma, b.sigma, rtol=1e-9)
-    assert_close(ours.Pff, ref.Pff, rtol=0, atol=1e-9 * np.abs(ref.Pff).max())
+    design = DESIGNS["harmonic7-step-normal"]
     plain = Engine(params, design, NOISE, short, params.strain.as_array(), gating=False)
     c = next(plain.filter(iter([prob])))
     assert np.abs(ours.Pff - plain.Pff).max() > 1e-6 * np.abs(plain.Pff).max()
