@@ -35,8 +35,9 @@ seeds), in the bands 0-0.1, 0.1-0.4, 0.4-1.1, 1.1-1.9, 1.9-5 and 5-25 Hz 0.23, 0
 0.64, 0.58, 0.63 and 0.43 % (the drum turns at 0.74 Hz). Below about 1 Hz a drum's
 cutting loads fluctuate together, as one scaling of their levels (see
 :data:`STEP_COMMON`); with the F_y and T_c steps sharing that common mode those bands
-went to 0.22, 0.36, 0.50, 0.54, 0.61 and 0.42 % (1.25 -> 1.13 %, 209 -> 189 N). Carrying the common mode into the drum orders 2 and 4
-as well (their coefficients scaling with the steps, helper acc5, not kept) made the
+went to 0.22, 0.36, 0.50, 0.54, 0.61 and 0.42 % (1.25 -> 1.13 %, 209 -> 189 N).
+Carrying the common mode into the drum orders 2 and 4 as well (their coefficients
+scaling with the steps, helper acc5, not kept) made the
 tuning seeds' worst 0.01-0.07 % higher: the harmonics' extra walk costs more than the
 shared scale gains.
 

@@ -419,6 +419,7 @@ def _rock_from_the_start(drum: str, r: Revolutions, ro: RevolutionRoles, f: Seam
         first = last = -1
         below = 0
         run_from = -1       # where the present run of the short score above off began
+        spans: list[tuple[int, int]] = []       # backward episodes, latest first
         base: dict[int, tuple[float, float, float, float, float, float]] = {}
         for k in idx[::-1]:
             sm = 0.0
@@ -447,7 +448,11 @@ def _rock_from_the_start(drum: str, r: Revolutions, ro: RevolutionRoles, f: Seam
                 else:
                     below += 1
                     if below >= st.off_revs:
-                        break
+                        # a band later in the sump-in (the forward scan's): go on back
+                        spans.append((first, last))
+                        on = False
+                        run_from = -1
+                        recent.clear()
             if on:
                 if sm > st.off_score:
                     first = int(k)
@@ -458,10 +463,13 @@ def _rock_from_the_start(drum: str, r: Revolutions, ro: RevolutionRoles, f: Seam
             while len(pending) > st.guard_revs:
                 j = pending.popleft()
                 vals.append((float(f.x[j]), float(f.y[j]), float(f.load_n[j])))
-        if not on or first > idx[st.min_baseline_revs - 1]:
+        if on:
+            spans.append((first, last))
+        if not spans or spans[-1][0] > idx[st.min_baseline_revs - 1]:
             continue
-        # the episode's revolutions: from the first that still scores above the lower
-        # threshold (found going back) to the sump-in's first, or to where it fell
+        # the earliest episode's revolutions: from the sump-in's first (or where the
+        # score fell, going back) to where its run above the lower threshold began
+        first, last = spans[-1]
         ks = idx[(idx >= first) & (idx <= last)]
         for k in ks:
             bx, by, bl, sm, one, _ = base[int(k)]

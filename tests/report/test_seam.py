@@ -284,6 +284,15 @@ def test_rock_from_a_sump_ins_first_lines_is_found_backwards() -> None:
         r, ro, f = _sump_in(rng, 300, False, (0.0, 0.0), (80, 0.1))
         found, _ = detect_out_of_seam({"left": r}, {"left": ro}, {"left": f})
         assert [(e.first_rev <= 2, abs(e.last_rev - 79) <= 4) for e in found] == [(True, True)]
+        # with a second band later in the sump-in (the forward scan's), both
+        r, ro, f = _sump_in(rng, 300, False, (0.0, 0.0), (80, 0.3))
+        rx, ry = rock_direction(False, "floor")
+        f.x[180:220] = (f.x[180:220] + 0.3 * rx) / 1.3
+        f.y[180:220] = (f.y[180:220] + 0.3 * ry) / 1.3
+        found, _ = detect_out_of_seam({"left": r}, {"left": ro}, {"left": f})
+        got = sorted((e.first_rev, e.last_rev) for e in found)
+        assert len(got) == 2 and got[0][0] <= 2 and abs(got[0][1] - 79) <= 3, got
+        assert abs(got[1][0] - 180) <= 3 and abs(got[1][1] - 219) <= 3, got
         # blind without the backward scan (a scale so wide it says nothing)
         r, ro, f = _sump_in(rng, 300, False, (0.0, 0.0), (120, 0.3))
         wide = SeamSettings(backward_scale=10.0)
