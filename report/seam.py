@@ -398,8 +398,10 @@ def _rock_from_the_start(drum: str, r: Revolutions, ro: RevolutionRoles, f: Seam
     (at least :attr:`SeamSettings.backward_scale`), averaged over :data:`SLOW_REVS`
     revolutions like the forward sump-in score. An episode counts only where the forward
     scan was blind, starting in the sump-in's first
-    :attr:`SeamSettings.min_baseline_revs` revolutions; it replaces what the forward scan
-    found overlapping it. The revolutions' scores and changes in the figures and the
+    :attr:`SeamSettings.min_baseline_revs` revolutions, and where the forward scan did
+    not find the band itself (an episode of the same contact over it); it replaces what
+    the forward scan found of the other contact over it (the band's end against a
+    baseline of rock). The revolutions' scores and changes in the figures and the
     episode are the backward ones. Returns ``found`` with the drum's episodes so
     amended.
     """
@@ -484,12 +486,13 @@ def _rock_from_the_start(drum: str, r: Revolutions, ro: RevolutionRoles, f: Seam
         ep.contact = contact
         ep.peak_score = float(max(base[int(k)][3] for k in ks))
         ep.confidence = 1.0 - math.exp(-max(ep.peak_score - st.on_score, 0.0) / 2.0) * 0.5
-        # what the forward scan found there was this rock against a baseline of rock
-        # (leaving a floor band looks like meeting roof rock): the backward episode
-        # replaces it
-        out = [e for e in out if e.drum != drum or e.last_rev < ep.first_rev
-               or e.first_rev > ep.last_rev]
-        out.append(ep)
+        over = [e for e in out if e.drum == drum and e.last_rev >= ep.first_rev
+                and e.first_rev <= ep.last_rev]
+        if any(e.contact == contact for e in over):
+            continue            # the forward scan saw this band: its extent stands
+        # what the forward scan found there was this rock's end against a baseline of
+        # rock (leaving a floor band looks like meeting roof rock): replaced
+        out = [e for e in out if not any(e is o for o in over)] + [ep]
     return out
 
 
