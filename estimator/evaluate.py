@@ -9,6 +9,13 @@ after the cutter drive torques of both drums first exceed half of their median o
 last half of the log (the drums are engaged and the start-up transient has passed) and
 ends 2 s before the log ends (where the smoother has no future to look at), and only
 steps where the haulage speed is within 20 % of its median over that span count.
+
+Each mean error comes with its sampling sd: how far the mean of the error over this span
+wanders from one noise draw to another (the sensors' white noise reaches the estimates
+filtered, so the error is correlated over seconds). It is the batch-means estimate:
+the steady steps in consecutive 10 s batches, the sd of the batch means over the root of
+their number. A mean error several times its sd is a bias of the estimator; one within
+two or three is the noise the span did not average out.
 """
 
 from __future__ import annotations
@@ -28,7 +35,11 @@ from model.plant import FORCE_NAMES
 from .errors import InputDataError
 from .pipeline import EngineRun, EstimateOptions, run_engine
 
-__all__ = ["DesignScore", "evaluate_log", "steady_mask", "true_strain_gains"]
+__all__ = ["DesignScore", "batch_mean_sd", "evaluate_log", "steady_mask", "true_strain_gains"]
+
+
+#: Batch length of the mean error's sampling sd [s] (module docstring).
+_BATCH_S = 10.0
 
 
 def true_strain_gains(log: Path) -> tuple[float, float, float]:
@@ -53,12 +64,15 @@ class DesignScore:
     mean_error_pct: tuple[float, ...]
     rmse_pct: tuple[float, ...]
     wall_s: float
+    mean_error_sd_pct: tuple[float, ...]  # sampling sd of mean_error_pct (module docstring)
 
     def as_dict(self) -> dict[str, Any]:
         return {"design": self.design, "variant": self.variant,
                 "fiducial_mean": dict(zip(FORCE_NAMES, self.fiducial_mean, strict=True)),
                 "mean_error_pct": dict(zip(FORCE_NAMES, self.mean_error_pct, strict=True)),
                 "rmse_pct": dict(zip(FORCE_NAMES, self.rmse_pct, strict=True)),
+                "mean_error_sd_pct": dict(zip(FORCE_NAMES, self.mean_error_sd_pct,
+                                              strict=True)),
                 "wall_s": self.wall_s}
 
 
@@ -83,6 +97,21 @@ def steady_mask(reader: LogReader, t_ns: np.ndarray) -> np.ndarray:
     return inside & (np.abs(v - v_med) <= 0.2 * abs(v_med))
 
 
+def batch_mean_sd(err: np.ndarray, batch: int) -> np.ndarray:
+    """Sampling sd of the mean of ``err`` (steps x forces), by batch means.
+
+    The series is cut into consecutive batches of ``batch`` steps (a last partial batch
+    is dropped); with batches longer than the error's correlation time their means are
+    nearly independent, and the sd of the overall mean is their sd over the root of their
+    number. Needs at least two batches.
+    """
+    n = err.shape[0] // batch
+    if n < 2:
+        raise ValueError(f"{err.shape[0]} steps make fewer than two batches of {batch}")
+    means = err[:n * batch].reshape(n, batch, *err.shape[1:]).mean(axis=1)
+    return np.asarray(means.std(axis=0, ddof=1) / np.sqrt(n))
+
+
 def _truth(reader: LogReader, t_ns: np.ndarray) -> np.ndarray:
     try:
         cols = reader.read_columns("/truth/forces", [f.lower() for f in FORCE_NAMES])
@@ -95,15 +124,19 @@ def _truth(reader: LogReader, t_ns: np.ndarray) -> np.ndarray:
 
 
 def _score(run: EngineRun, variant: str, truth: np.ndarray, mask: np.ndarray, design: str,
-           wall: float) -> DesignScore:
+           wall: float, dt: float) -> DesignScore:
     outs = run.smoothed if variant == "smoother" else run.filtered
     est = np.concatenate([o.forces for o in outs])
     err = est[mask] - truth[mask]
     mean = truth[mask].mean(axis=0)
     scale = np.abs(mean)
+    batch = max(1, round(_BATCH_S / dt))
+    sd = (batch_mean_sd(err, batch) if err.shape[0] >= 2 * batch
+          else np.full(err.shape[1], np.nan))
     return DesignScore(design, variant, tuple(mean.tolist()),
                        tuple((100 * err.mean(axis=0) / scale).tolist()),
-                       tuple((100 * np.sqrt((err ** 2).mean(axis=0)) / scale).tolist()), wall)
+                       tuple((100 * np.sqrt((err ** 2).mean(axis=0)) / scale).tolist()), wall,
+                       tuple((100 * sd / scale).tolist()))
 
 
 def evaluate_log(log: Path, params: ShearerParams, designs: Sequence[str], *,
@@ -126,7 +159,7 @@ def evaluate_log(log: Path, params: ShearerParams, designs: Sequence[str], *,
                 mask = steady_mask(reader, t_ns)
                 truth = _truth(reader, t_ns)
             for variant in ("filter", "smoother"):
-                scores.append(_score(run, variant, truth, mask, design, wall))
+                scores.append(_score(run, variant, truth, mask, design, wall, dt))
             if progress:
                 progress(i + 1, len(designs))
     return scores

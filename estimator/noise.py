@@ -42,11 +42,12 @@ tuning seeds' worst 0.01-0.07 % higher: the harmonics' extra walk costs more tha
 shared scale gains.
 
 The same transducer sets F_yl's mean error over a log: the mean of its white noise
-over the 97 s steady span of `plain-coal` (sd 20 N m, 9 N of F_yl, 0.03-0.04 % of its
-mean) goes into F_yl through the arm's moment balance, alike in every design (seed 13:
-+54 N m, F_yl -0.10 %; with that noise x0.01, +0.008 %; helper acc4, a diagnostic
-simulation, not tuned on). It is not a model term: with all sensor noise x0.01 every
-force's mean error is 0.000 % (seed 203).
+over the 97 s steady span of a 120 s `plain-coal` log (sd 20 N m, 9 N of F_yl, 0.03-0.05 %
+of its mean) goes into F_yl through the arm's moment balance, alike in every design
+(seed 13: +54 N m, F_yl -0.10 %; with that noise x0.01, +0.008 %; helper acc4, a
+diagnostic simulation, not tuned on). It is not a model term: with all sensor noise x0.01
+every force's mean error is 0.000 % (seed 203). Hence the scenario's 600 s: its 575 s
+span brings that sd to 8 N m, 4 N of F_yl.
 
 The arm angle sensor does not lower that transducer's share at its specified noise
 (1.745e-4 rad a sample): as a spring the cylinder's moment follows from the angle to

@@ -34,6 +34,8 @@ def evaluate(
 
     Steady state: from 20 s after both drums engage (drive torque above half its late
     median) to 2 s before the end, where the haulage speed is within 20 % of its median.
+    Under each mean error, its sampling sd (10 s batch means): how far the sensors' noise
+    alone moves it over this span.
     """
     from estimator.evaluate import evaluate_log
     from model.params import load_params
@@ -72,4 +74,5 @@ def evaluate(
         label = f"{s.design} ({s.variant})"
         row = "".join(f"{v:>9.2f}" for v in s.mean_error_pct)
         typer.echo(f"{label[:26]:26}{'mean %':>8}{row}")
+        typer.echo(f"{'':26}{'+- sd %':>8}" + "".join(f"{v:>9.2f}" for v in s.mean_error_sd_pct))
         typer.echo(f"{'':26}{'RMSE %':>8}" + "".join(f"{v:>9.2f}" for v in s.rmse_pct))

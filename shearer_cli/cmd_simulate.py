@@ -27,7 +27,7 @@ from .main import app
 _HELP = (
     "Simulate a longwall shearer and write its sensor log (ROS 2 MCAP).\n\n"
     "Scenarios (deterministic for a seed):\n\n"
-    "plain-coal (120 s): the paper's Table 2 conditions: start from standstill, drums spin "
+    "plain-coal (600 s): the paper's Table 2 conditions: start from standstill, drums spin "
     "up, haulage accelerates to 6 m/min, steady cutting in plain coal, right drum leading.\n\n"
     "shift (8 h): bi-directional passes on a 300 m face with turnarounds, sump-in, load "
     "control, stops, rock bands, lost picks and wear.\n\n"

@@ -1,12 +1,17 @@
 r"""Named scenarios: deterministic for a seed, built from the machine parameters.
 
-``plain-coal`` (default 120 s)
+``plain-coal`` (default 600 s)
     The paper's Table 2 conditions (Sec. 6, Fig. 5). The machine stands 60 m along the
     face with the right drum ranged to the roof and the left one to the floor, drums
     stopped and 0.25 m short of the coal. The drums spin up, the haulage accelerates to
     6 m/min in the +x direction, the drums engage (right leading at the roof, left
     trailing at the floor, cutting what the leading drum left) and cut steadily in plain
     coal, homogeneous apart from the hardness heterogeneity and chip-breakage randomness.
+    Ten minutes (60 m of face), so that `shearer evaluate`'s steady span of about 575 s
+    averages the sensors' noise out of the mean error: over 97 s (a 120 s log) the mean of
+    the left cylinder moment transducer's white noise alone moves `F_yl`'s mean error by
+    about 9 N sd, 0.03-0.05 % of its mean, against the 0.1 % an unbiased estimator must
+    meet; over 575 s by about 4 N.
 
 ``shift`` (default 8 h)
     A production shift on a 300 m face, cutting bi-directionally from the maingate: each
@@ -130,7 +135,7 @@ class Scenario:
 
 
 _DEFAULTS: dict[str, float] = {
-    "plain-coal": 120.0,
+    "plain-coal": 600.0,
     "shift": 0.0,        # [shift].duration
     "calibration": 576.0,
     "demo": 180.0,

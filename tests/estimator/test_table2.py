@@ -8,30 +8,28 @@ only (estimator/noise.py); seed 2 runs by default, seeds 3, 11, 12 and 13 with
 
 What is asserted, with its tolerance:
 
-- unbiased: |mean error| <= 0.1 % of the fiducial mean, every design and force (seed 13
-  reaches 0.097-0.103 % on F_yl in every design alike, about -22 N, in each quarter of
-  the span: 2.5 times its block-bootstrap sd; its slow run allows 0.12 %). No model term:
-  it is the mean of the left cylinder moment transducer's white noise over the 97 s
-  steady span, +54 N m (2.7 times the 20 N m sd of such a mean), through the arm's
-  moment balance (about 2.2 m): -24 N. Simulated with that noise x0.01 (a diagnostic,
-  helper acc4) seed 13's F_yl bias is +0.008 %; seed 203's goes -0.096 -> -0.024 %, and
-  with the sensors' noise x0.01 every force's is 0.000 %. Other noise draws on the same
-  physics give other biases (seed 203: -0.14 to +0.04 %);
+- unbiased: |mean error| <= 0.1 % of the fiducial mean, every design and force, over the
+  steady span of the scenario's 600 s (about 575 s; worst 0.039, 0.026, 0.017, 0.021,
+  0.034 % on seeds 2, 3, 11, 12, 13, fresh seeds 100-105, 202, 203 at most 0.061 %, seed
+  100's F_yl in the step design). The mean error's floor is the sensors' noise, not a
+  model term: the mean of the left cylinder moment transducer's white noise over the span
+  goes into F_yl through the arm's moment balance (about 2.2 m), 0.02 % sd (evaluate's
+  batch-means sd, seed 100). Over the 97 s span of the former 120 s log it was 2.4 times
+  that, and seeds 13 and 203 reached 0.103 and 0.107 % (with the sensors' noise x0.01,
+  helper acc4, 0.008 % and 0.000 %);
 - internal model principle: RMSE step >= offset-sine >= harmonic7 for the six cutting
   loads, filter and smoother;
 - the smoother below the filter for every force in every design that carries sinusoids
   (the step design's random walks follow the drum harmonics almost as fast as they are
   measured, so its smoother gains little: on seed 3 it loses 0.01-0.04 % on F_xr, F_yr);
 - the harmonic-7 designs' worst smoother RMSE within the issue's 1.25 % (harmonic7
-  measured 0.96, 0.92, 1.00, 0.80, 1.04 % on seeds 2, 3, 11, 12, 13, F_yl, the trailing
-  drum's vertical force, but T_cl on seed 12, since each drum's F_y and T_c steps share
-  a common mode (estimator/noise.py, ``STEP_COMMON``; 1.03, 0.98, 1.06, 0.84, 1.09 %
-  before, all F_yl, measured once after it was chosen on the tuning seeds), and
-  1.09, 1.20, 1.22, 1.19, 1.35 % before the residual held the drum's pick lines
-  (``pick_lines``), when 0.88 % of seed 13's F_yl mean lay beyond drum order 15, at the
-  picks' passing orders 16, 34 and 36). Fresh seed 202, whose F_yl mean is only
-  16.7 kN, reached 1.251 % (harmonic7-step-normal 1.264 %) without the common mode,
-  1.129 (1.140) % with it.
+  measured 0.92, 0.97, 0.99, 0.81, 1.05 % on seeds 2, 3, 11, 12, 13, F_yl, the trailing
+  drum's vertical force, but F_xr on seed 11; fresh seed 202, whose F_yl mean is only
+  16.6 kN, 1.12 %). On the 120 s logs, before each drum's F_y and T_c steps shared a
+  common mode (estimator/noise.py, ``STEP_COMMON``) they were 1.03, 0.98, 1.06, 0.84,
+  1.09 % and seed 202's 1.251 %, and 1.09, 1.20, 1.22, 1.19, 1.35 % before the residual
+  held the drum's pick lines (``pick_lines``), when 0.88 % of seed 13's F_yl mean lay
+  beyond drum order 15, at the picks' passing orders 16, 34 and 36.
 """
 
 from __future__ import annotations
@@ -79,7 +77,7 @@ def test_table2_plain_coal(tmp_path: Path, params: ShearerParams) -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed,bias_limit,worst_limit",
-                         [(3, 0.1, 1.25), (11, 0.1, 1.25), (12, 0.1, 1.25), (13, 0.12, 1.25)])
+                         [(3, 0.1, 1.25), (11, 0.1, 1.25), (12, 0.1, 1.25), (13, 0.1, 1.25)])
 def test_table2_other_seeds(tmp_path: Path, params: ShearerParams, seed: int,
                             bias_limit: float, worst_limit: float) -> None:
     _check(_table(tmp_path, seed, params), bias_limit=bias_limit, worst_limit=worst_limit)

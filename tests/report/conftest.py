@@ -32,7 +32,7 @@ def demo_estimate(tmp_path_factory: pytest.TempPathFactory, demo_log: Path) -> P
 
 @pytest.fixture(scope="session")
 def plain_log(tmp_path_factory: pytest.TempPathFactory, params: ShearerParams) -> Path:
-    """Healthy plain-coal cutting, the scenario's full 120 s."""
+    """Healthy plain-coal cutting, the scenario's full 600 s."""
     path = tmp_path_factory.mktemp("logs") / "plain.mcap"
     simulate("plain-coal", None, PLAIN_SEED, params, path)
     return path

@@ -35,8 +35,8 @@ def sim_params() -> ShearerParams:
 
 @pytest.fixture(scope="session")
 def plain_coal(sim_params: ShearerParams) -> np.ndarray:
-    """120 s of the plain-coal scenario, full record."""
-    return record(build_scenario("plain-coal", sim_params, SEED), sim_params)
+    """The first 120 s of the plain-coal scenario (start-up and steady cutting), full record."""
+    return record(build_scenario("plain-coal", sim_params, SEED, 120.0), sim_params)
 
 
 def with_changes(scenario: Scenario, **changes: object) -> Scenario:

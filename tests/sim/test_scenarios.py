@@ -18,7 +18,7 @@ DT = 1e-3
 def test_names_and_default_durations(sim_params: ShearerParams) -> None:
     assert SCENARIOS == ("plain-coal", "shift", "calibration", "demo")
     assert default_duration("shift", sim_params) == 8 * 3600.0
-    assert default_duration("plain-coal", sim_params) == 120.0
+    assert default_duration("plain-coal", sim_params) == 600.0
     with pytest.raises(ScenarioError, match="unknown scenario 'x'"):
         build_scenario("x", sim_params, 1)
 
