@@ -2,14 +2,15 @@
 
 Usage (from the repository root)::
 
-    shearer simulate --scenario plain-coal --seed 1 -o /tmp/tune.mcap --force --quiet
+    shearer simulate --scenario plain-coal --duration 120 --seed 1 -o /tmp/tune.mcap --force --quiet
     python benchmarks/tune_noise.py /tmp/tune.mcap harmonic7
 
 For a design it runs the filter and the smoother over a small grid of random-walk
 densities (steps and harmonics of the cutting loads and of the normal forces) with the
 log's true strain gains (the calibration is a separate question), and prints the mean
 and worst RMSE (% of the fiducial mean) over the steady state of `shearer evaluate`.
-The chosen values are in ``estimator/noise.py`` (TUNING) with the numbers they gave.
+The chosen values are in ``estimator/noise.py`` (TUNING) with the numbers they gave, on
+the 120 s log the scenario's default was then (it is 600 s now; the tuning stands).
 """
 
 from __future__ import annotations
