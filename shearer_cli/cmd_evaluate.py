@@ -66,13 +66,17 @@ def evaluate(
         return
     units = {f: ("kNm" if f.startswith("T_") else "kN") for f in FORCE_NAMES}
     head = "".join(f"{f:>9}" for f in FORCE_NAMES)
-    typer.echo(f"{'':34}{head}")
+    width = max(len(s.design) for s in scores) + 10    # design, then "smoother"
+    typer.echo(f"{'':{width + 8}}{head}")
     mean = scores[0].fiducial_mean
-    typer.echo(f"{'fiducial mean':34}" + "".join(
+    typer.echo(f"{'fiducial mean':{width + 8}}" + "".join(
         f"{m / 1e3:>6.1f}{units[f]:>3}" for f, m in zip(FORCE_NAMES, mean, strict=True)))
+
+    def row(label: str, name: str, values: tuple[float, ...], digits: int) -> None:
+        typer.echo(f"{label:{width}}{name:>8}" + "".join(f"{v:>9.{digits}f}" for v in values))
+
     for s in scores:
-        label = f"{s.design} ({s.variant})"
-        row = "".join(f"{v:>9.2f}" for v in s.mean_error_pct)
-        typer.echo(f"{label[:26]:26}{'mean %':>8}{row}")
-        typer.echo(f"{'':26}{'+- sd %':>8}" + "".join(f"{v:>9.2f}" for v in s.mean_error_sd_pct))
-        typer.echo(f"{'':26}{'RMSE %':>8}" + "".join(f"{v:>9.2f}" for v in s.rmse_pct))
+        # the mean error to 0.001 %: the criterion is 0.1 %, its sampling sd a few 0.01 %
+        row(f"{s.design} {s.variant}", "mean %", s.mean_error_pct, 3)
+        row("", "+- sd %", s.mean_error_sd_pct, 3)
+        row("", "RMSE %", s.rmse_pct, 2)

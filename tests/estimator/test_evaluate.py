@@ -56,7 +56,7 @@ def test_cli_prints_table_with_the_mean_errors_sd(tmp_path: Path, params: Sheare
     assert text.exit_code == 0, text.output
     rows = [line.split() for line in text.output.splitlines()]
     labels = [r[:3] for r in rows if r[:1] == ["step"]]
-    assert labels == [["step", "(filter)", "mean"], ["step", "(smoother)", "mean"]]
+    assert labels == [["step", "filter", "mean"], ["step", "smoother", "mean"]]
     assert sum(r[:2] == ["+-", "sd"] for r in rows) == 2
 
     doc = runner.invoke(app, ["evaluate", str(log), "--designs", "step", "--true-gains",
