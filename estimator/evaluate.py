@@ -62,17 +62,19 @@ class DesignScore:
     variant: str                 # "filter" or "smoother"
     fiducial_mean: tuple[float, ...]
     mean_error_pct: tuple[float, ...]
+    #: sampling sd of mean_error_pct (module docstring); NaN where the span holds fewer
+    #: than two batches
+    mean_error_sd_pct: tuple[float, ...]
     rmse_pct: tuple[float, ...]
     wall_s: float
-    mean_error_sd_pct: tuple[float, ...]  # sampling sd of mean_error_pct (module docstring)
 
     def as_dict(self) -> dict[str, Any]:
         return {"design": self.design, "variant": self.variant,
                 "fiducial_mean": dict(zip(FORCE_NAMES, self.fiducial_mean, strict=True)),
                 "mean_error_pct": dict(zip(FORCE_NAMES, self.mean_error_pct, strict=True)),
+                "mean_error_sd_pct": {f: (None if np.isnan(v) else v) for f, v in
+                                      zip(FORCE_NAMES, self.mean_error_sd_pct, strict=True)},
                 "rmse_pct": dict(zip(FORCE_NAMES, self.rmse_pct, strict=True)),
-                "mean_error_sd_pct": dict(zip(FORCE_NAMES, self.mean_error_sd_pct,
-                                              strict=True)),
                 "wall_s": self.wall_s}
 
 
@@ -135,8 +137,8 @@ def _score(run: EngineRun, variant: str, truth: np.ndarray, mask: np.ndarray, de
           else np.full(err.shape[1], np.nan))
     return DesignScore(design, variant, tuple(mean.tolist()),
                        tuple((100 * err.mean(axis=0) / scale).tolist()),
-                       tuple((100 * np.sqrt((err ** 2).mean(axis=0)) / scale).tolist()), wall,
-                       tuple((100 * sd / scale).tolist()))
+                       tuple((100 * sd / scale).tolist()),
+                       tuple((100 * np.sqrt((err ** 2).mean(axis=0)) / scale).tolist()), wall)
 
 
 def evaluate_log(log: Path, params: ShearerParams, designs: Sequence[str], *,

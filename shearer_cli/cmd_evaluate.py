@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Annotated
 
@@ -73,7 +74,8 @@ def evaluate(
         f"{m / 1e3:>6.1f}{units[f]:>3}" for f, m in zip(FORCE_NAMES, mean, strict=True)))
 
     def row(label: str, name: str, values: tuple[float, ...], digits: int) -> None:
-        typer.echo(f"{label:{width}}{name:>8}" + "".join(f"{v:>9.{digits}f}" for v in values))
+        cells = ("-" if math.isnan(v) else f"{v:.{digits}f}" for v in values)  # NaN: too short
+        typer.echo(f"{label:{width}}{name:>8}" + "".join(f"{c:>9}" for c in cells))
 
     for s in scores:
         # the mean error to 0.001 %: the criterion is 0.1 %, its sampling sd a few 0.01 %

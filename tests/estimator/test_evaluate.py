@@ -69,3 +69,18 @@ def test_cli_prints_table_with_the_mean_errors_sd(tmp_path: Path, params: Sheare
         # the 30 s span's noise moves every mean error by something, never by its RMSE
         rmse = np.array([s["rmse_pct"][f] for f in FORCE_NAMES])
         assert np.all(sd > 0) and np.all(sd < rmse), (sd, rmse)
+
+
+def test_a_span_too_short_for_two_batches_has_no_sd(tmp_path: Path,
+                                                    params: ShearerParams) -> None:
+    # drums engaged at about 7 s: the span runs from about 27 s to 38 s, one 10 s batch
+    log = simulate("plain-coal", 40.0, 5, params, tmp_path / "pc.mcap").path
+    runner = CliRunner()
+    doc = runner.invoke(app, ["evaluate", str(log), "--designs", "step", "--json"])
+    assert doc.exit_code == 0, doc.output
+    for s in json.loads(doc.output)["scores"]:
+        assert set(s["mean_error_sd_pct"].values()) == {None}
+        assert all(np.isfinite(v) for v in s["mean_error_pct"].values())
+    text = runner.invoke(app, ["evaluate", str(log), "--designs", "step", "--quiet"])
+    (sd_row, _) = [line.split() for line in text.output.splitlines() if "+-" in line]
+    assert sd_row == ["+-", "sd", "%"] + ["-"] * len(FORCE_NAMES)
