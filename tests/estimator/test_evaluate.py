@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.signal import lfilter
 from typer.testing import CliRunner
 
 from estimator.evaluate import batch_mean_sd
@@ -30,12 +31,9 @@ def test_batch_means_see_the_correlation_a_naive_sd_misses() -> None:
     # sigma_x / sqrt(n) * sqrt((1 + phi) / (1 - phi)) = 6.2 times the white value.
     rng = np.random.default_rng(5)
     n, phi = 400_000, 0.95
-    e = rng.standard_normal(n)
-    x = np.empty(n)
-    x[0] = e[0] / np.sqrt(1 - phi ** 2)
-    for i in range(1, n):
-        x[i] = phi * x[i - 1] + e[i]
     sigma_x = 1 / np.sqrt(1 - phi ** 2)
+    e = rng.standard_normal(n)
+    x = lfilter([1.0], [1.0, -phi], e, zi=[phi * sigma_x * rng.standard_normal()])[0]
     expected = sigma_x / np.sqrt(n) * np.sqrt((1 + phi) / (1 - phi))
     sd = batch_mean_sd(x[:, None], 2_000)[0]
     # 200 batches of 100 correlation times: 5 % scatter, 4 % low from the batch length
