@@ -297,7 +297,8 @@ def common_step_noise(x_f: np.ndarray, q_f: np.ndarray, common_idx: np.ndarray,
                       common: np.ndarray, Qd: np.ndarray) -> bool:
     r"""The drums' common-mode step noise (:attr:`EkfNoise.step_common`), in place.
 
-    ``common_idx[g]`` are the step states of drum ``g``'s cutting loads (F_x, F_y, T_c;
+    ``common_idx[g]`` are the step states of drum ``g``'s coupled loads (F_y, T_c:
+    ``engine.COMMON_LOADS``;
     -1: none), ``common = (rho, floor)``. The block of those states' process noise
     becomes :math:`(1 - \rho)\,\mathrm{diag}(q) + \rho\,(\sum q)\,u u^T` with
     :math:`u = m / \sqrt{|m|^2 + m_0^2}`, ``m`` the steps' current values and
