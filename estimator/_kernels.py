@@ -323,12 +323,13 @@ def common_step_noise(x_f: np.ndarray, q_f: np.ndarray, common_idx: np.ndarray,
             qsum += q_f[s]
         for a in range(w):
             sa = common_idx[g, a]
-            for b in range(w):
+            for b in range(a + 1):      # one triangle, mirrored: Qd[g] exactly symmetric
                 sb = common_idx[g, b]
                 v = rho * qsum * x_f[sa] * x_f[sb] / norm2
                 if a == b:
                     v -= rho * q_f[sa]
                 Qd[g, a, b] = v
+                Qd[g, b, a] = v
     return True
 
 
@@ -572,7 +573,11 @@ def repair_covariance(P: np.ndarray) -> bool:
     floor = 1e-9 * max(w.max(), 1e-12)
     for i in range(n):
         w[i] = max(w[i], floor)
-    P[:, :] = (V * w) @ V.T
+    R = (V * w) @ V.T
+    for r in range(n):          # one triangle, mirrored: exactly symmetric on any BLAS
+        for c in range(r + 1):
+            P[r, c] = R[r, c]
+            P[c, r] = R[r, c]
     return True
 
 
@@ -609,18 +614,19 @@ def solve_lower_vec(L: np.ndarray, v: np.ndarray, a: int, b: int, out: np.ndarra
 def downdate(P: np.ndarray, WT: np.ndarray, m: int, G: np.ndarray) -> None:
     r""":math:`P \leftarrow P - W W^T` for ``WT`` :math:`= W^T` (m, n), in place.
 
-    :math:`W W^T` by one BLAS product into the scratch ``G`` (n, n), subtracted whole,
-    row by row. OpenBLAS returns :math:`W^T W` exactly symmetric (each entry one sum
-    over the ``m`` rows in the same order; ``tests/estimator/test_kernels.py`` checks
-    it), so ``P`` stays exactly symmetric. Reading or writing by columns (to mirror a
-    triangle, or to subtract the symmetric part) costs more than the product at these
-    sizes: ~8 us at n = 99, on top of the product's 8 us and the 3 us subtraction.
+    :math:`W W^T` by one BLAS product into the scratch ``G`` (n, n); its lower triangle is
+    subtracted from ``P``'s and mirrored into the upper one, so ``P`` stays exactly
+    symmetric whatever order the BLAS sums an entry's ``m`` terms in (kernels differ by
+    processor and thread count, and an entry and its mirror may round apart). The mirror
+    costs about 1 us at n = 111 beside the product's 16 us.
     """
     n = P.shape[0]
     np.dot(WT[:m].T, WT[:m], G)
     for r in range(n):
-        for c in range(n):
-            P[r, c] -= G[r, c]
+        for c in range(r + 1):
+            v = P[r, c] - G[r, c]
+            P[r, c] = v
+            P[c, r] = v
 
 
 #: Planes of the products array of :func:`measurement_maps`.

@@ -207,12 +207,6 @@ class Engine:
             self.gated_count, do_store,
             st["x"], st["hP"], st["top"], st["W"], st["Hw"], st["e"], st["m"], st["hf"],
         )
-        # The step's downdate keeps P exactly symmetric only where the BLAS product
-        # W W^T is (OpenBLAS, the wheels' BLAS: tests/estimator/test_kernels.py); with
-        # another BLAS the rounding's antisymmetric part is taken out once per span here.
-        # On a symmetric P this changes no bit: (a + a) / 2 = a.
-        self.P[...] = 0.5 * (self.P + self.P.T)
-
         bad = np.nonzero(out.rows[i0:i1] < 0)[0]
         if bad.size:
             from .errors import DivergedError

@@ -50,10 +50,10 @@ def estimate(
     )] = EngineName.numba,
     step_s: Annotated[float, typer.Option(
         "--step", min=0.005, max=0.05,
-        help="Estimator step [s]; every sample is modelled at its own time.")] = 0.02,
+        help="Estimator step \\[s]; every sample is modelled at its own time.")] = 0.02,
     output: Annotated[Path | None, typer.Option(
         "-o", "--output",
-        help="Output prefix: writes PREFIX.parquet and PREFIX.mcap [default: the log's "
+        help="Output prefix: writes PREFIX.parquet and PREFIX.mcap \\[default: the log's "
         "stem plus .estimate, in the current directory].")] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace existing outputs.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,

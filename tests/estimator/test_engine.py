@@ -314,3 +314,16 @@ def test_common_step_noise_matches_filterpy_step_for_step(params: ShearerParams,
     c = next(plain.filter(iter([prob])))
     assert np.abs(ours.Pff - plain.Pff).max() > 1e-6 * np.abs(plain.Pff).max()
     assert np.abs(a.forces - c.forces).max() > 0
+
+
+@pytest.mark.parametrize("design", ["harmonic7-step-normal", "harmonic7"])
+def test_covariance_stays_exactly_symmetric_over_a_log(params: ShearerParams, synthetic,  # type: ignore[no-untyped-def]
+                                                       design: str) -> None:
+    # Every step's prediction, common-mode step noise and downdate keep P symmetric by
+    # construction (one triangle computed, mirrored), whatever the BLAS kernel: nothing
+    # symmetrises it afterwards.
+    span, _, grid = synthetic
+    eng = Engine(params, DESIGNS[design], DEFAULT_TUNING, grid, params.strain.as_array())
+    for _ in eng.filter(iter(chunks(span, grid, params))):
+        assert np.array_equal(eng.P, eng.P.T)
+    assert np.isfinite(eng.P).all()

@@ -4,46 +4,53 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from numba import njit
 
 from estimator import _kernels as K
 from model.shaping import DESIGNS
+from tests.conftest import assert_close
 
 
-@njit(cache=True)
-def _products(WT: np.ndarray, A: np.ndarray, B: np.ndarray, G: np.ndarray, X: np.ndarray,
-              XT: np.ndarray) -> None:
-    # the BLAS the kernels call (numba's np.dot), in the kernels' argument layouts
-    np.dot(WT.T, WT, G)
-    np.dot(A.T, B, X)
-    np.dot(B.T, A, XT)
-
-
-@pytest.mark.parametrize("n", [20, 57, 99, 100, 127, 141])
-def test_blas_gram_products_are_exactly_symmetric(n: int) -> None:
-    # downdate() subtracts W W^T whole and relies on it being exactly symmetric (so P
-    # stays so); run_backward() relies on A^T B being exactly (B^T A)^T. Both hold when
-    # the BLAS sums each entry over the rows in one order, whatever the entry.
+@pytest.mark.parametrize("n", [20, 57, 99, 111, 127, 141])
+def test_downdate_keeps_the_covariance_exactly_symmetric(n: int) -> None:
+    # P - W W^T, with W W^T by a BLAS product whose two mirrored entries may round apart
+    # (they do on some OpenBLAS kernels): P stays exactly symmetric, and equals the
+    # product's result to rounding.
     rng = np.random.default_rng(n)
     for m in range(1, K.MAX_ROWS + 1):
-        WT, A, B = (rng.standard_normal((m, n)) for _ in range(3))
-        G, X, XT = (np.empty((n, n)) for _ in range(3))
-        _products(WT, A, B, G, X, XT)
-        assert np.array_equal(G, G.T), (n, m)
-        assert np.array_equal(X, XT.T), (n, m)
+        R = rng.standard_normal((n, n))
+        P = R @ R.T
+        P = 0.5 * (P + P.T)
+        WT = 0.1 * rng.standard_normal((K.MAX_ROWS, n))
+        expected = P - WT[:m].T @ WT[:m]
+        K.downdate(P, WT, m, np.empty((n, n)))
+        assert np.array_equal(P, P.T), (n, m)
+        assert_close(P, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
 
 
-def test_downdate_keeps_the_covariance_exactly_symmetric() -> None:
-    rng = np.random.default_rng(3)
-    n, m = 99, 19
-    R = rng.standard_normal((n, n))
-    P = R @ R.T
-    P = 0.5 * (P + P.T)
-    WT = 0.1 * rng.standard_normal((K.MAX_ROWS, n))
-    expected = P - WT[:m].T @ WT[:m]
-    K.downdate(P, WT, m, np.empty((n, n)))
+def test_repaired_covariance_is_exactly_symmetric_and_positive_definite() -> None:
+    rng = np.random.default_rng(5)
+    n = 111
+    V = np.linalg.qr(rng.standard_normal((n, n)))[0]
+    w = rng.uniform(-0.5, 2.0, n)             # a few negative eigenvalues
+    P = (V * w) @ V.T
+    P[3, 7] += 1e-9                            # and an antisymmetric part
+    assert K.repair_covariance(P)
     assert np.array_equal(P, P.T)
-    np.testing.assert_allclose(P, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+    assert np.linalg.eigvalsh(P).min() > 0.0
+
+
+def test_common_step_noise_is_exactly_symmetric() -> None:
+    rng = np.random.default_rng(9)
+    x_f = 1e4 * rng.standard_normal(30)
+    q_f = rng.uniform(1.0, 50.0, 30)
+    common_idx = np.array([[2, 11], [5, 17]], dtype=np.int64)
+    Qd = np.zeros((2, 2, 2))
+    assert K.common_step_noise(x_f, q_f, common_idx, np.array([0.7, 1e3]), Qd)
+    for g in range(2):
+        assert np.array_equal(Qd[g], Qd[g].T)
+    # with diag(q_f) added back the block is positive semidefinite (|u| < 1)
+    blk = Qd[1] + np.diag(q_f[common_idx[1]])
+    assert np.linalg.eigvalsh(blk).min() > -1e-9 * q_f.max()
 
 
 @pytest.mark.parametrize("design", sorted(DESIGNS))
