@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import math
-import os
 import re
-import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +15,12 @@ __all__ = ["CALIBRATION_FORMAT", "Calibration", "read_calibration", "write_calib
 
 CALIBRATION_FORMAT = 1
 GAIN_NAMES = ("K_eps_c", "K_eps_l", "K_eps_r")
+#: Largest factor between a calibrated strain gain and its nominal value ([strain] of
+#: the parameter file). A bridge's gain departs from nominal by its gauge factor, its
+#: bonding and the section it sits on: tens of per cent (the simulator draws up to
+#: [faults].strain_gain_max, 15 %). A factor of 2 is a unit error (strain for
+#: microstrain is 1e6), a miswired bridge or another machine's file.
+GAIN_FACTOR_MAX = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,16 +51,16 @@ def _line(text: str, table: str, key: str) -> str:
     return ""
 
 
-def read_calibration(path: Path) -> Calibration:
-    """Read a calibration file; a missing table or key names it (and the line)."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise CalibrationFileError(f"{path}: calibration file not found") from err
-    except IsADirectoryError as err:
-        raise CalibrationFileError(f"{path}: is a directory, expected a calibration file") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise CalibrationFileError(f"{path}: cannot read ({err})") from err
+def read_calibration(path: Path, nominal: tuple[float, float, float] | None = None
+                     ) -> Calibration:
+    """Read a calibration file; a missing table or key names it (and the line).
+
+    With ``nominal`` (the parameter file's ``[strain]`` gains), a gain more than
+    :data:`GAIN_FACTOR_MAX` from its nominal value is refused.
+    """
+    from model.params import read_settings_file
+
+    text = read_settings_file(Path(path), "calibration file", CalibrationFileError)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -79,10 +83,18 @@ def read_calibration(path: Path) -> Calibration:
                     f"{path}: [{table}].{key} must be a number{_line(text, table, key)}")
             values[table].append(float(v))
     try:
-        return Calibration(tuple(values["gains"]), tuple(values["sigma"]),  # type: ignore[arg-type]
-                           dict(data.get("source", {})))
+        cal = Calibration(tuple(values["gains"]), tuple(values["sigma"]),  # type: ignore[arg-type]
+                          dict(data.get("source", {})))
     except CalibrationFileError as err:
         raise CalibrationFileError(f"{path}: {err}") from err
+    if nominal is not None:
+        for name, g, g0 in zip(GAIN_NAMES, cal.gains, nominal, strict=True):
+            if not g0 / GAIN_FACTOR_MAX <= g <= g0 * GAIN_FACTOR_MAX:
+                raise CalibrationFileError(
+                    f"{path}: [gains].{name} = {g:.6g} is more than a factor of "
+                    f"{GAIN_FACTOR_MAX:g} from its nominal {g0:.6g} N per unit strain (a "
+                    f"unit error or another machine's calibration){_line(text, 'gains', name)}")
+    return cal
 
 
 def _toml_value(v: Any) -> str:
@@ -113,16 +125,13 @@ def write_calibration(path: Path, cal: Calibration, *, overwrite: bool = False,
     lines += ["", "[source]"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in cal.source.items()]
     text = "\n".join(lines) + "\n"
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as err:
-        from formats.errors import UnwritableOutputError
+    from formats.atomic import AtomicOutput
 
-        raise UnwritableOutputError(f"{path}: cannot write here ({err.strerror})") from err
+    # the user's umask applies (AtomicOutput), as for every other output
+    out = AtomicOutput(path, overwrite=overwrite)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
+        out.file.write(text.encode("utf-8"))
+        out.commit()
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        out.discard()
         raise

@@ -24,12 +24,17 @@ import pyarrow.parquet as pq
 from threadpoolctl import ThreadpoolController
 
 from formats import LogReader, LogWriter
-from formats.atomic import AtomicOutput
+from formats.atomic import (
+    AtomicOutput,
+    check_paths,
+    commit_together,
+    log_fingerprint,
+    printable_path,
+)
 from formats.errors import (
     FieldMissingError,
     FormatError,
     UnwritableOutputError,
-    WriterUsageError,
 )
 from model.params import ShearerParams
 from model.plant import FORCE_NAMES
@@ -273,9 +278,13 @@ def estimate_log(
     started = time.perf_counter()
     parquet_path = Path(f"{out_prefix}.parquet")
     mcap_path = Path(f"{out_prefix}.mcap")
+    if Path(out_prefix).name in ("", ".", ".."):
+        raise UnwritableOutputError(f"{os.fsdecode(out_prefix)!r}: is not a file name; the "
+                                    "output prefix names PREFIX.parquet and PREFIX.mcap")
+    # an output over the log (a link to it included) is refused, --force or not; and a
+    # missing output directory is refused here, before the run, and never created
+    check_paths([("log", log)], [parquet_path, mcap_path])
     for p in (parquet_path, mcap_path):
-        if Path(log).exists() and p.exists() and os.path.samefile(p, log):
-            raise WriterUsageError(f"{p}: is the input log; choose another output prefix")
         if p.exists() and not overwrite:
             from formats.errors import OutputExistsError
 
@@ -412,7 +421,8 @@ def _metadata(log: Path, params: ShearerParams, options: EstimateOptions, gains,
               damage) -> dict[str, str]:  # type: ignore[no-untyped-def]
     return {
         "schema_version": str(SCHEMA_VERSION),
-        "source_log": str(log),
+        "source_log": printable_path(log),
+        "source_log_fingerprint": log_fingerprint(log),
         "design": options.design,
         "smoother": str(options.smoother).lower(),
         "engine": options.engine,
@@ -471,13 +481,15 @@ def _write_files(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path,
     ]
     bits = {t: i for i, t in enumerate(required_topics())}
     schema = pa.schema(fields, metadata={k.encode(): v.encode() for k, v in meta.items()})
-    parquet_path.parent.mkdir(parents=True, exist_ok=True)
     pq_out = AtomicOutput(parquet_path, overwrite=overwrite)
     gap_steps = 0
-    committed = False
     try:
-        with LogWriter(mcap_path, overwrite=overwrite) as mw, \
-                pq.ParquetWriter(pq_out.file, schema, compression="zstd") as pw:
+        mw = LogWriter(mcap_path, overwrite=overwrite)
+    except BaseException:
+        pq_out.discard()
+        raise
+    try:
+        with pq.ParquetWriter(pq_out.file, schema, compression="zstd") as pw:
             ch = mw.add_channel("/estimate/forces", "shearer_msgs/msg/ForceEstimate",
                                 frame_id="shearer")
             mw.add_metadata("shearer.estimate", meta)
@@ -506,12 +518,11 @@ def _write_files(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path,
                 mcols["nis"] = out.nis
                 mcols["gap"] = gap.astype(np.uint8)
                 mw.write_columns(ch, t, mcols)
-            pw.close()
-            pq_out.commit()   # the Parquet first: if that fails, the MCAP is discarded
-            committed = True  # (the with block raises), then the MCAP on leaving it
+        # both temporaries complete, then both renamed: the pair is replaced together or
+        # not at all (a full disk leaves the previous pair as it was)
+        commit_together([pq_out, mw.finish()])
     except BaseException:
+        mw.abort()
         pq_out.discard()
-        if committed:  # the MCAP failed after the Parquet was in place: neither stays
-            parquet_path.unlink(missing_ok=True)
         raise
     return EstimateResult(parquet_path, mcap_path, 0, 0.0, 0.0, gap_steps=gap_steps)

@@ -9,14 +9,14 @@ The hierarchy maps onto the CLI's exit codes (data.md):
 * exit 3 (input missing, unreadable or not what was expected):
   :class:`LogNotFoundError`, :class:`LogIsDirectoryError`, :class:`LogUnreadableError`,
   :class:`NotMcapError`, :class:`UnsupportedLogError`, :class:`ChannelNotFoundError`,
-  :class:`SchemaMismatchError`, :class:`FieldMissingError`;
+  :class:`SchemaMismatchError`, :class:`FieldMissingError`, :class:`InputNotAFileError`;
 * exit 4 (input damaged, data lost): every :class:`DamagedLogError`
   (:class:`TruncatedLogError`, :class:`CorruptLogError`, :class:`CorruptChunkError`,
   :class:`MessageDecodeError`);
 * errors of the writing side (:class:`OutputExistsError`, :class:`UnwritableOutputError`,
   :class:`MessageEncodeError`, :class:`UnknownMessageTypeError`,
-  :class:`WriterUsageError`) and of message definitions (:class:`MsgDefError`) are
-  usage or programming errors.
+  :class:`WriterUsageError`, :class:`OutputIsInputError`) and of message definitions
+  (:class:`MsgDefError`) are usage or programming errors.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ __all__ = [
     "DamagedLogError",
     "FieldMissingError",
     "FormatError",
+    "InputNotAFileError",
     "LogIsDirectoryError",
     "LogNotFoundError",
     "LogUnreadableError",
@@ -36,6 +37,7 @@ __all__ = [
     "MsgDefError",
     "NotMcapError",
     "OutputExistsError",
+    "OutputIsInputError",
     "SchemaMismatchError",
     "TruncatedLogError",
     "UnknownMessageTypeError",
@@ -58,6 +60,10 @@ class LogNotFoundError(FormatError, FileNotFoundError):
 
 class LogIsDirectoryError(FormatError, IsADirectoryError):
     """A directory was given where a log file was expected."""
+
+
+class InputNotAFileError(FormatError, OSError):
+    """An input is not a regular file (a FIFO, a device, a socket): refused unread."""
 
 
 class LogUnreadableError(FormatError, OSError):
@@ -144,3 +150,8 @@ class MessageEncodeError(FormatError, ValueError):
 class WriterUsageError(FormatError, ValueError):
     """The writer was used wrongly: bad argument, closed writer, unknown channel id,
     duplicate topic."""
+
+
+class OutputIsInputError(WriterUsageError):
+    """An output path names one of the command's inputs (the same path, a symbolic or a
+    hard link to it): refused whether or not outputs may be replaced."""

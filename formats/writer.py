@@ -209,6 +209,21 @@ class LogWriter:
         """
         if self._closed:
             return
+        self.finish().commit()
+
+    def finish(self) -> AtomicOutput:
+        """Finish the log (summary, footer) and flush it, still under its temporary name.
+
+        For outputs that replace their targets together
+        (:func:`formats.atomic.commit_together`): the caller commits or discards the
+        returned output; the writer is closed.
+
+        Raises
+        ------
+        UnwritableOutputError
+            If writing fails (for example a full disk); nothing is left behind.
+        """
+        self._check_open()
         try:
             self._sink.finish()
         except OSError as err:
@@ -218,7 +233,8 @@ class LogWriter:
             self.abort()
             raise
         self._closed = True
-        self._out.commit()
+        self._out.finish()
+        return self._out
 
     def _check_open(self) -> None:
         if self._closed:

@@ -24,6 +24,7 @@ from .errors import ParamsError
 
 __all__ = [
     "FORMAT_VERSION",
+    "MAX_SETTINGS_FILE_BYTES",
     "AccelerometerParams",
     "ArmParams",
     "ChassisParams",
@@ -45,6 +46,7 @@ __all__ = [
     "StrainParams",
     "default_params_path",
     "load_params",
+    "read_settings_file",
 ]
 
 #: The parameter-file layout this code reads.
@@ -52,20 +54,50 @@ FORMAT_VERSION = 2
 
 Constraint = Literal["positive", "nonnegative", "fraction", "any", "count"]
 
+#: Largest parameter or calibration file read [bytes]: the shipped parameter file is
+#: about 10 kB; a file a hundred times that is not one, and reading stops there rather
+#: than filling memory.
+MAX_SETTINGS_FILE_BYTES = 1 << 20
 
-def _p(constraint: Constraint = "positive", doc: str = "") -> Any:
-    """A dataclass field carrying its validity constraint and description."""
-    return field(metadata={"constraint": constraint, "doc": doc})
+# Physical ranges (lo, hi, why) of the values whose absurd settings would otherwise
+# exhaust memory or time, or turn the physics meaningless, before any check saw them.
+GRAVITY_RANGE = (9.7, 9.9, "gravity at the Earth's surface or in a mine")
+FRICTION_RANGE = (0.0, 1.0, "skid friction on conveyor pans is 0.1 to 0.6")
+DRUM_DIAMETER_RANGE = (0.5, 4.0, "shearer drums are 0.9 to 2.7 m")
+WEB_RANGE = (0.2, 2.0, "shearer webs are 0.5 to 1.2 m")
+LINES_RANGE = (1, 64, "a drum carries a few dozen cutting lines; its picks are modelled "
+                      "one by one")
+DRUM_SPEED_RANGE = (0.5, 20.0, "drums turn at 20 to 60 rpm, 2 to 6 rad/s")
+SEAM_HEIGHT_RANGE = (0.5, 8.0, "longwall seams are 1 to 6 m high")
+FACE_LENGTH_RANGE = (10.0, 1000.0, "longwall faces are 100 to 450 m; the simulated face "
+                                   "is a grid along it")
+SIM_STEP_RANGE = (1e-5, 1e-2, "the simulator's cost grows as 1/step; above 10 ms its RK4 "
+                              "step is longer than the skid contact's period")
+SIM_BLOCK_RANGE = (0.1, 600.0, "the samples of a block are held in memory")
+RATE_RANGE = (0.1, 10_000.0, "no sensor of the machine samples above 10 kHz; logs grow "
+                             "with the rate")
+GRID_STEP_RANGE = (1e-3, 1.0, "the geology grid holds face_length / grid_step points")
+SHIFT_RANGE = (1.0, 86_400.0, "a shift is up to 12 h; an 8-hour log is 3.7 GB")
+
+
+def _p(constraint: Constraint = "positive", doc: str = "", *,
+       within: tuple[float, float, str] | None = None) -> Any:
+    """A dataclass field carrying its validity constraint and description.
+
+    ``within`` is ``(lo, hi, why)``: the physical range of the value, inclusive, and
+    the reason for it. A value outside is refused (a unit error, a typo, or a size
+    that would exhaust memory or time before any physics could be wrong).
+    """
+    return field(metadata={"constraint": constraint, "doc": doc, "within": within})
 
 
 def _check(obj: object) -> None:
     for f in fields(obj):  # type: ignore[arg-type]
         value = getattr(obj, f.name)
         kind: Constraint = f.metadata.get("constraint", "any")
-        if kind == "count":
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"{f.name} must be a whole number >= 1, got {value!r}")
-            continue
+        if kind == "count" and (not isinstance(value, int) or isinstance(value, bool)
+                                or value < 1):
+            raise ValueError(f"{f.name} must be a whole number >= 1, got {value!r}")
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ValueError(f"{f.name} must be a number, got {value!r}")
         if not math.isfinite(value):
@@ -76,6 +108,10 @@ def _check(obj: object) -> None:
             raise ValueError(f"{f.name} must be >= 0, got {value!r}")
         if kind == "fraction" and not 0 <= value <= 1:
             raise ValueError(f"{f.name} must lie in [0, 1], got {value!r}")
+        within = f.metadata.get("within")
+        if within is not None and not within[0] <= value <= within[1]:
+            lo, hi, why = within
+            raise ValueError(f"{f.name} must lie in [{lo:g}, {hi:g}] ({why}), got {value!r}")
 
 
 class _Section:
@@ -112,8 +148,8 @@ class ArmParams(_Section):
 
 @dataclass(frozen=True, slots=True)
 class EnvironmentParams(_Section):
-    g: float = _p(doc="gravity [m/s^2]")
-    mu: float = _p("nonnegative", "skid friction coefficient [-]")
+    g: float = _p(doc="gravity [m/s^2]", within=GRAVITY_RANGE)
+    mu: float = _p("nonnegative", "skid friction coefficient [-]", within=FRICTION_RANGE)
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,16 +172,20 @@ class StrainParams(_Section):
     def as_array(self) -> np.ndarray:
         return np.array([self.K_eps_c, self.K_eps_l, self.K_eps_r])
 
+    def gains(self) -> tuple[float, float, float]:
+        """``(K_eps_c, K_eps_l, K_eps_r)``."""
+        return (self.K_eps_c, self.K_eps_l, self.K_eps_r)
+
 
 @dataclass(frozen=True, slots=True)
 class DrumParams(_Section):
-    diameter: float = _p(doc="pick-tip diameter [m]")
-    web: float = _p(doc="web depth [m]")
-    vane_lines: int = _p("count", "vane cutting lines")
-    ring_lines: int = _p("count", "end-ring cutting lines")
+    diameter: float = _p(doc="pick-tip diameter [m]", within=DRUM_DIAMETER_RANGE)
+    web: float = _p(doc="web depth [m]", within=WEB_RANGE)
+    vane_lines: int = _p("count", "vane cutting lines", within=LINES_RANGE)
+    ring_lines: int = _p("count", "end-ring cutting lines", within=LINES_RANGE)
     ring_fraction: float = _p("fraction", "share of the web cut by the end ring")
     vane_wrap: float = _p("nonnegative", "vane wrap angle over the web [rad]")
-    speed: float = _p(doc="nominal drum speed under load [rad/s]")
+    speed: float = _p(doc="nominal drum speed under load [rad/s]", within=DRUM_SPEED_RANGE)
 
     @property
     def radius(self) -> float:
@@ -168,8 +208,8 @@ class CuttingParams(_Section):
 
 @dataclass(frozen=True, slots=True)
 class SeamParams(_Section):
-    height: float = _p(doc="seam height [m]")
-    face_length: float = _p(doc="face length [m]")
+    height: float = _p(doc="seam height [m]", within=SEAM_HEIGHT_RANGE)
+    face_length: float = _p(doc="face length [m]", within=FACE_LENGTH_RANGE)
 
 
 @dataclass(frozen=True, slots=True)
@@ -219,25 +259,25 @@ class SkidParams(_Section):
 @dataclass(frozen=True, slots=True)
 class SensorParams(_Section):
     gyro_density: float = _p()
-    gyro_rate: float = _p()
+    gyro_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     accel_density: float = _p()
-    accel_rate: float = _p()
+    accel_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     ins_velocity_sd: float = _p()
-    ins_rate: float = _p()
+    ins_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     haulage_speed_sd: float = _p()
     haulage_force_sd: float = _p()
-    haulage_rate: float = _p()
+    haulage_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     drum_speed_sd: float = _p()
     drum_angle_sd: float = _p()
     drive_torque_sd: float = _p()
-    cutter_rate: float = _p()
+    cutter_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     cylinder_moment_sd: float = _p()
     arm_angle_sd: float = _p()
-    hydraulics_rate: float = _p()
+    hydraulics_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     inclinometer_density: float = _p()
-    inclinometer_rate: float = _p()
+    inclinometer_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     strain_sd: float = _p(doc="[microstrain]")
-    strain_rate: float = _p()
+    strain_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
 
     @property
     def gyro_sd(self) -> float:
@@ -259,9 +299,11 @@ class SensorParams(_Section):
 class SimulationParams(_Section):
     """Integration and recording (sim/: step justified in :mod:`sim._kernels`)."""
 
-    step: float = _p(doc="fixed integration step [s]")
-    block: float = _p(doc="simulated time integrated per compiled call, then logged [s]")
-    truth_rate: float = _p(doc="rate of the /truth/forces and /truth/state channels [Hz]")
+    step: float = _p(doc="fixed integration step [s]", within=SIM_STEP_RANGE)
+    block: float = _p(doc="simulated time integrated per compiled call, then logged [s]",
+                      within=SIM_BLOCK_RANGE)
+    truth_rate: float = _p(doc="rate of the /truth/forces and /truth/state channels [Hz]",
+                           within=RATE_RANGE)
     start_epoch_s: float = _p("nonnegative", "log time of t = 0, UTC seconds since 1970")
 
 
@@ -269,7 +311,8 @@ class SimulationParams(_Section):
 class GeologyParams(_Section):
     """The face the simulator cuts: pans, horizons, out-of-seam bands (physics.md)."""
 
-    grid_step: float = _p(doc="along-face resolution of horizons and hardness [m]")
+    grid_step: float = _p(doc="along-face resolution of horizons and hardness [m]",
+                          within=GRID_STEP_RANGE)
     pan_height: float = _p(doc="skid contact (pan top) above the mining floor [m]")
     pan_length: float = _p(doc="conveyor pan length [m]")
     pan_step_sd: float = _p("nonnegative", "vertical misalignment at pan joints, sd [m]")
@@ -315,7 +358,7 @@ class FaultParams(_Section):
 class ShiftParams(_Section):
     """Structure of a production shift (physics.md "A shift", domain-facts 1.3)."""
 
-    duration: float = _p(doc="shift length [s]")
+    duration: float = _p(doc="shift length [s]", within=SHIFT_RANGE)
     snake_length: float = _p(doc="sump-in snake length [m]")
     turnaround_min: float = _p(doc="[s]")
     turnaround_max: float = _p(doc="[s]")
@@ -463,14 +506,7 @@ def load_params(path: str | Path | None = None) -> ShearerParams:
     """
     file = Path(path) if path is not None else default_params_path()
     shown = str(file) if path is not None else "built-in parameters"
-    try:
-        text = file.read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise ParamsError(f"{file}: parameter file not found") from err
-    except IsADirectoryError as err:
-        raise ParamsError(f"{file}: is a directory, expected a parameter file") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise ParamsError(f"{file}: cannot read parameter file ({err})") from err
+    text = read_settings_file(file, "parameter file", ParamsError)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -498,3 +534,44 @@ def load_params(path: str | Path | None = None) -> ShearerParams:
     return ShearerParams(
         name=name, format_version=version, source=shown, digest=digest, **sections
     )
+
+
+E = TypeVar("E", bound=Exception)
+
+
+def read_settings_file(path: Path, what: str, error: type[E]) -> str:
+    """The text of a small settings file (parameters, calibration), checked first.
+
+    Refused with ``error`` (naming ``path``): a missing file, a directory, anything but
+    a regular file (a FIFO or ``/dev/zero`` would block or never end, so they are
+    refused before they are opened), a file larger than
+    :data:`MAX_SETTINGS_FILE_BYTES`, and text that is not UTF-8.
+    """
+    import os
+    import stat
+
+    shown = os.fsdecode(path)
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError as err:
+        raise error(f"{shown}: {what} not found") from err
+    except OSError as err:
+        raise error(f"{shown}: cannot read {what} ({err.strerror or err})") from err
+    if stat.S_ISDIR(mode):
+        raise error(f"{shown}: is a directory, expected a {what}")
+    if not stat.S_ISREG(mode):
+        kind = ("a FIFO" if stat.S_ISFIFO(mode) else "a character device"
+                if stat.S_ISCHR(mode) else "not a regular file")
+        raise error(f"{shown}: {what} is {kind}, expected a regular file")
+    limit = MAX_SETTINGS_FILE_BYTES
+    try:
+        with open(path, "rb") as f:
+            data = f.read(limit + 1)
+    except OSError as err:
+        raise error(f"{shown}: cannot read {what} ({err.strerror or err})") from err
+    if len(data) > limit:
+        raise error(f"{shown}: larger than {limit} bytes, too large for a {what}")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise error(f"{shown}: cannot read {what} (not UTF-8 text: {err})") from err

@@ -22,6 +22,14 @@ from typing import Any
 
 import numpy as np
 
+from formats.atomic import (
+    AtomicOutput,
+    commit_together,
+    printable_path,
+    remove_directories_if_empty,
+    same_file,
+    track_directory,
+)
 from model.params import ShearerParams, load_params
 from model.plant import FORCE_NAMES
 from model.shaping import get_design
@@ -107,20 +115,49 @@ def _check_outputs(out_dir: Path, overwrite: bool) -> None:
                                       "replace the report)")
 
 
-def _write(path: Path, data: bytes, overwrite: bool) -> None:
-    from formats.atomic import AtomicOutput
+def _stage(path: Path, data: bytes, overwrite: bool, staged: list[AtomicOutput]) -> None:
+    """Write ``data`` to a temporary file for ``path``; :func:`_commit` renames them all."""
     from formats.errors import OutputExistsError
 
     try:
         out = AtomicOutput(path, overwrite=overwrite)
     except OutputExistsError as err:
         raise ReportOutputExistsError(f"{path}: already exists (use --force)") from err
-    try:
-        out.file.write(data)
-        out.commit()
-    except BaseException:
-        out.discard()
-        raise
+    staged.append(out)
+    out.file.write(data)
+
+
+def _report_outputs(input_path: Path, out_dir: Path) -> list[Path]:
+    """Every file the report may write or replace: its own, the figures an earlier
+    report left (replaced or removed), and the estimate it makes of a log."""
+    paths = output_paths(out_dir)
+    figs = out_dir / "figures"
+    if figs.is_dir():
+        paths += sorted(p for pattern in _OUR_FIGURES for p in figs.glob(pattern))
+    if input_path.suffix.lower() == ".mcap":
+        paths += [out_dir / "estimate.parquet", out_dir / "estimate.mcap"]
+    return paths
+
+
+def _check_paths(input_path: Path, options: ReportOptions) -> list[Path]:
+    """Refuse an input among the outputs (exit 2) and an input that is not a regular file
+    (exit 3), before any work; the directories the report will create, outermost first."""
+    from formats.atomic import check_paths
+
+    inputs = [("input", input_path), ("log", options.log),
+              ("parameter file", options.params_path)]
+    check_paths(inputs, [])
+    for out in _report_outputs(input_path, options.out_dir):
+        for what, path in inputs:
+            if path is not None and same_file(out, path):
+                raise ReportUsageError(f"{path}: the {what} is the report's output {out}; "
+                                       "choose another --out-dir (refused also with --force)")
+    created = []
+    d = options.out_dir
+    while not d.exists() and d != d.parent:
+        created.append(d)
+        d = d.parent
+    return created[::-1]
 
 
 def _estimate_first(log: Path, out_dir: Path, params: ShearerParams, overwrite: bool,
@@ -128,7 +165,7 @@ def _estimate_first(log: Path, out_dir: Path, params: ShearerParams, overwrite: 
     """Run `shearer estimate` with the design suited to detection (odd drum orders)."""
     from estimator.pipeline import EstimateOptions, estimate_log
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    _make_dir(out_dir)
     res = estimate_log(log, out_dir / "estimate", params,
                        EstimateOptions(design="harmonic7-odd"), overwrite=overwrite,
                        progress=progress)
@@ -144,18 +181,50 @@ def _carries_order3(design: str | None) -> bool:
     return all(3 in orders[FORCE_NAMES.index(f)] for f in ("F_xl", "F_xr"))
 
 
-def _resolve_log(est: Estimate, given: Path | None) -> Path | None:
+def _resolve_log(est: Estimate, given: Path | None, *, explicit: bool = False,
+                 warnings: list[str] | None = None) -> Path | None:
+    """The log the estimate came from: ``given``, else its ``source_log`` if still there.
+
+    A given log whose content fingerprint is not the one the estimate records is refused
+    (its truth and arm angles belong to another shift); a ``source_log`` found on disk
+    that no longer matches is not used (a warning says so).
+    """
     if given is not None:
         if not given.is_file():
             raise ReportInputError(f"{given}: no such log file")
+        if explicit and not _is_source(est, given, warnings):
+            raise ReportInputError(
+                f"{given}: is not the log {est.path} was estimated from (its size and "
+                f"content differ from those of its source_log {est.source_log}); give "
+                "that log, or leave --log out")
         return given
     src = est.source_log
     if not src:
         return None
     for cand in (Path(src), est.path.parent / src, est.path.parent / Path(src).name):
         if cand.is_file():
-            return cand
+            if _is_source(est, cand, None):
+                return cand
+            if warnings is not None:
+                warnings.append(f"{cand}: not the log {est.path} was estimated from (its "
+                                "content changed); the report does not use it")
+            return None
     return None
+
+
+def _is_source(est: Estimate, log: Path, warnings: list[str] | None) -> bool:
+    """Whether ``log`` is the estimate's source log, by the fingerprint in its metadata
+    (an estimate without one: by the file name, with a warning)."""
+    from formats.atomic import log_fingerprint
+
+    recorded = est.metadata.get("source_log_fingerprint")
+    if recorded:
+        return log_fingerprint(log) == recorded
+    src = est.source_log
+    if src and Path(src).name != log.name and warnings is not None:
+        warnings.append(f"{est.path}: records no fingerprint of its log; {log} may not be "
+                        f"its source {src}")
+    return True
 
 
 def _revolutions(est: Estimate, params: ShearerParams,
@@ -228,9 +297,27 @@ def make_report(input_path: Path, options: ReportOptions, *,
         (exit 2). Errors of :mod:`formats` and :mod:`estimator` when estimating first.
     """
     started = time.perf_counter()
+    _check_outputs(options.out_dir, options.overwrite)
+    created = _check_paths(input_path, options)
+    for d in created:
+        track_directory(d)   # removed if empty when a signal stops the report
+    try:
+        return _make_report(input_path, options, started, progress)
+    except BaseException:
+        # a failed report leaves no directory it created behind, unless it holds files
+        remove_directories_if_empty([*created, options.out_dir / "figures"]
+                                    if created else [])
+        raise
+
+
+def _make_dir(path: Path) -> None:
+    path.mkdir(parents=True, exist_ok=True)
+
+
+def _make_report(input_path: Path, options: ReportOptions, started: float,
+                 progress: ProgressFn | None) -> ReportResult:
     warnings: list[str] = []
     out_dir = options.out_dir
-    _check_outputs(out_dir, options.overwrite)
     params = load_params(options.params_path)
     est_wall = 0.0
     damaged: str | None = None
@@ -260,7 +347,8 @@ def make_report(input_path: Path, options: ReportOptions, *,
     if est.metadata.get("design") and "odd" not in est.metadata["design"]:
         warnings.append(f"{parquet}: design {est.metadata['design']} has no odd drum orders; "
                         "a lost pick shows only in part (estimate with harmonic7-odd)")
-    log_path = _resolve_log(est, log_path)
+    log_path = _resolve_log(est, log_path, explicit=options.log is not None
+                            and input_path.suffix.lower() != ".mcap", warnings=warnings)
     extras = read_log_extras(log_path) if log_path is not None else None
     if extras is None:
         warnings.append("no log found: the drum axes' motion comes from the odometry alone "
@@ -293,7 +381,8 @@ def make_report(input_path: Path, options: ReportOptions, *,
         "schema_version": SCHEMA_VERSION,
         "generator": "shearer report",
         "input": {
-            "estimate": str(parquet), "log": None if log_path is None else str(log_path),
+            "estimate": printable_path(parquet),
+            "log": None if log_path is None else printable_path(log_path),
             "design": est.metadata.get("design"), "params_name": params.name,
             "params_digest": params.digest, "start_time_ns": int(est.t_ns[0]),
             "end_time_ns": int(est.t_ns[-1]),
@@ -311,33 +400,42 @@ def make_report(input_path: Path, options: ReportOptions, *,
         "statistics": {**stats, "face_bins": bins, "face_bin_m": options.face_bin_m},
         "score": scored,
         "estimate_quality": quality.document,
-        "warnings": warnings,
+        "warnings": [printable_path(w) for w in warnings],
     }
     t_fig = time.perf_counter()
     figure_files: list[tuple[str, bytes, str]] = []
     if options.figures:
         figure_files = _figures(est, revs, roles, rstats, passes, det, options, quality)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    _make_dir(out_dir)
     paths: list[Path] = []
     if figure_files:
         (out_dir / "figures").mkdir(exist_ok=True)
-    _remove_stale(out_dir / "figures", {n for n, _, _ in figure_files})
-    for name, png, _ in figure_files:
-        p = out_dir / "figures" / name
-        _write(p, png, options.overwrite)
-        paths.append(p)
-    _write(out_dir / "revolutions.parquet", _revolution_table(revs, roles, rstats, det),
-           options.overwrite)
-    doc["timing_s"] = {"estimate": round(est_wall, 2),
-                       "analysis": round(t_fig - t_read, 2),
-                       "figures": round(time.perf_counter() - t_fig, 2)}
-    from .document import render_html
+    # every file to a temporary first, then all renamed together: a failure (disk full)
+    # leaves the previous report whole
+    staged: list[AtomicOutput] = []
+    try:
+        for name, png, _ in figure_files:
+            p = out_dir / "figures" / name
+            _stage(p, png, options.overwrite, staged)
+            paths.append(p)
+        _stage(out_dir / "revolutions.parquet", _revolution_table(revs, roles, rstats, det),
+               options.overwrite, staged)
+        doc["timing_s"] = {"estimate": round(est_wall, 2),
+                           "analysis": round(t_fig - t_read, 2),
+                           "figures": round(time.perf_counter() - t_fig, 2)}
+        from .document import render_html
 
-    page = render_html(doc, [(f"figures/{n}", cap) for n, _, cap in figure_files])
-    _write(out_dir / "report.html", page.encode("utf-8"), options.overwrite)
-    doc["timing_s"]["total"] = round(time.perf_counter() - started, 2)
-    text = json.dumps(doc, indent=1, allow_nan=False, default=_json_default)
-    _write(out_dir / "report.json", text.encode("utf-8"), options.overwrite)
+        page = render_html(doc, [(f"figures/{n}", cap) for n, _, cap in figure_files])
+        _stage(out_dir / "report.html", page.encode("utf-8"), options.overwrite, staged)
+        doc["timing_s"]["total"] = round(time.perf_counter() - started, 2)
+        text = json.dumps(doc, indent=1, allow_nan=False, default=_json_default)
+        _stage(out_dir / "report.json", text.encode("utf-8"), options.overwrite, staged)
+        commit_together(staged)
+    except BaseException:
+        for out in staged:
+            out.discard()
+        raise
+    _remove_stale(out_dir / "figures", {n for n, _, _ in figure_files})
     return ReportResult(doc, out_dir / "report.json", out_dir / "report.html", paths, failed,
                         warnings, time.perf_counter() - started, est_wall, damaged,
                         quality.diverged)

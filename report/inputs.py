@@ -74,8 +74,18 @@ def read_estimate(path: Path) -> Estimate:
     if path.is_dir():
         raise ReportInputError(f"{path}: is a directory, expected an estimate (.parquet) "
                                "or a shift log (.mcap)")
+    # opened here, not by Arrow: Arrow takes a path for UTF-8, and a file name need not
+    # be (a byte that is not UTF-8 is a lone surrogate in a Python str)
     try:
-        pf = pq.ParquetFile(path)
+        with open(path, "rb") as f:
+            return _read_estimate(path, f)
+    except OSError as err:
+        raise ReportInputError(f"{path}: cannot read ({err.strerror or err})") from err
+
+
+def _read_estimate(path: Path, f: Any) -> Estimate:
+    try:
+        pf = pq.ParquetFile(f)
     except (pa.ArrowInvalid, OSError) as err:
         raise EstimateFormatError(f"{path}: not a Parquet file ({err})") from err
     names = set(pf.schema_arrow.names)

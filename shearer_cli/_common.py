@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import errno
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from typing import NoReturn
 
 import typer
@@ -91,6 +93,51 @@ def exit_code_for(err: BaseException) -> ExitCode | None:
             if cls is not None and isinstance(err, cls):
                 return ExitCode(getattr(err, "exit_code", ExitCode.BAD_INPUT))
     return None
+
+
+#: The signals that stop a command, and the exit code of each (128 + the signal's number,
+#: as a shell reports a process killed by it).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def stop_on_signals() -> Callable[[], None]:
+    """Make SIGINT, SIGTERM and SIGHUP remove the command's temporary files, print one
+    line and exit with 128 + the signal's number (130, 143, 129).
+
+    The handler deletes every temporary file not yet renamed into place and every empty
+    directory the command created (:func:`formats.atomic.discard_pending`), then ends
+    the process at once: nothing half-written is left, whatever the command was doing.
+    A signal that is ignored (``nohup``; SIGINT of a background job) stays ignored.
+    Returns a function that puts the previous handlers back (none outside the main
+    thread, where handlers cannot be set).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        from formats.atomic import discard_pending
+
+        for s in STOP_SIGNALS:  # a second signal does not interrupt the clean-up
+            signal.signal(s, signal.SIG_IGN)
+        discard_pending()
+        name = signal.Signals(signum).name
+        line = f"shearer: error: stopped by {name}; unfinished outputs removed\n"
+        with suppress(OSError):
+            if sys.stderr.isatty():
+                os.write(2, b"\x1b[?25h")  # the progress bar hides the cursor
+            os.write(2, line.encode())
+        os._exit(128 + signum)
+
+    for s, handler in previous.items():
+        if handler is not signal.SIG_IGN:  # nohup, or a background job's SIGINT: kept
+            signal.signal(s, on_signal)
+
+    def restore() -> None:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+    return restore
 
 
 @contextmanager

@@ -33,9 +33,11 @@ def calibrate(
 ) -> None:
     """Fit K_eps_c, K_eps_l and K_eps_r [N per unit strain] from the sensors of LOG."""
     from calibrate.procedure import calibrate_log
+    from formats.atomic import check_paths
     from model.params import load_params
 
     with library_errors():
+        check_paths([("log", log), ("parameter file", params)], [output])
         machine = load_params(params)
         with progress("calibrate", 1.0, quiet=quiet) as bar:
             result = calibrate_log(log, output, machine, overwrite=force, progress=bar)

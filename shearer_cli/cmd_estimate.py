@@ -60,17 +60,22 @@ def estimate(
 ) -> None:
     """Estimate F_n, F_x, F_y and T_c of both drums from the sensors of LOG."""
     from estimator.pipeline import EstimateOptions, estimate_log
+    from formats.atomic import check_paths, printable_path
     from model.params import load_params
 
     prefix = output if output is not None else Path.cwd() / f"{log.stem}.estimate"
     with library_errors():
+        check_paths([("log", log), ("parameter file", params),
+                     ("calibration file", calibration)],
+                    [] if prefix.name in ("", ".", "..") else
+                    [Path(f"{prefix}.parquet"), Path(f"{prefix}.mcap")])
         machine = load_params(params)
         gains, source = None, "nominal"
         if calibration is not None:
             from calibrate.calibration_file import read_calibration
 
-            cal = read_calibration(calibration)
-            gains, source = cal.gains, str(calibration)
+            cal = read_calibration(calibration, nominal=machine.strain.gains())
+            gains, source = cal.gains, printable_path(calibration)
         try:
             options = EstimateOptions(design=design.value, smoother=smoother, dt=step_s,
                                       engine=engine.value, strain_gains=gains,

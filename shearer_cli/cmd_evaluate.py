@@ -48,7 +48,11 @@ def evaluate(
     if unknown:
         fail(f"unknown design {unknown[0]!r}; choose from {', '.join(DESIGNS)} or all",
              ExitCode.USAGE)
+    from formats.atomic import check_paths
+
     with library_errors():
+        check_paths([("log", log), ("parameter file", params),
+                     ("calibration file", calibration)], [])
         machine = load_params(params)
         gains = None
         if true_gains:
@@ -58,7 +62,7 @@ def evaluate(
         elif calibration is not None:
             from calibrate.calibration_file import read_calibration
 
-            gains = read_calibration(calibration).gains
+            gains = read_calibration(calibration, nominal=machine.strain.gains()).gains
         with progress("evaluate", len(names), quiet=quiet or as_json) as bar:
             scores = evaluate_log(log, machine, names, strain_gains=gains, progress=bar)
     if as_json:

@@ -29,8 +29,10 @@ def recover_cmd(
 ) -> None:
     """Copy the readable part of LOG to a new, valid log (exit 4 if anything was lost)."""
     from formats import LogReader, recover
+    from formats.atomic import check_paths
 
     with library_errors():
+        check_paths([("log", log)], [output])
         report = recover(log, output, overwrite=force)
         kept = LogReader(output).channels
     n = sum(c.message_count for c in kept.values())

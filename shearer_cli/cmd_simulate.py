@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from formats.atomic import check_paths
 from formats.errors import FormatError, OutputExistsError, UnwritableOutputError
 from model.errors import ParamsError
 from model.params import load_params
@@ -20,7 +21,7 @@ from sim import (
     simulate,
 )
 
-from ._common import fail, progress
+from ._common import fail, library_errors, progress
 from .errors import ExitCode
 from .main import app
 
@@ -67,6 +68,8 @@ def simulate_cmd(
         duration_s = None if duration is None else parse_duration(duration)
     except DurationError as err:
         fail(str(err), ExitCode.USAGE)
+    with library_errors():
+        check_paths([("parameter file", params_file)], [output])
     try:
         params = load_params(params_file)
     except ParamsError as err:

@@ -29,6 +29,7 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def main(
+    ctx: typer.Context,
     version: Annotated[
         bool,
         typer.Option("--version", callback=_version, is_eager=True,
@@ -36,6 +37,10 @@ def main(
     ] = False,
 ) -> None:
     """Cutting-force estimation for longwall shearers."""
+    from ._common import stop_on_signals
+
+    restore = stop_on_signals()
+    ctx.call_on_close(restore)
 
 
 def _register() -> None:
@@ -51,3 +56,9 @@ def _register() -> None:
 
 
 _register()
+
+
+if __name__ == "__main__":  # `python -m shearer_cli.main`: the commands registered on
+    import shearer_cli.main  # the package's module, not on this copy run as __main__
+
+    shearer_cli.main.app()

@@ -1,0 +1,5 @@
+"""`python -m shearer_cli`: the `shearer` command."""
+
+from shearer_cli.main import app
+
+app()
