@@ -59,6 +59,6 @@ _register()
 
 
 if __name__ == "__main__":  # `python -m shearer_cli.main`: the commands registered on
-    import shearer_cli.main  # the package's module, not on this copy run as __main__
+    from importlib import import_module  # the package's module, not on this copy
 
-    shearer_cli.main.app()
+    import_module("shearer_cli.main").app()

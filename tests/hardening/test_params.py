@@ -97,3 +97,52 @@ def test_parameter_and_calibration_files_that_are_not_files(shearer: Invoke,
         r = shearer("estimate", healthy_log, "-o", tmp_path / "e", option,
                     tmp_path / "absent.toml", "-q", code=3)
         assert "not found" in error_line(r)
+
+
+ABSURD = [  # (what, edit of the default file, expected in the message)
+    ("100 million vane lines", lambda t: t.replace("vane_lines = 14", "vane_lines = 100000000"),
+     rf"\[drum\]\.vane_lines must lie in \[1, 64\] .*got 100000000, line "
+     rf"{_line_of(DEFAULT, 'vane_lines =')}"),
+    ("a friction of 1e30", lambda t: t.replace("mu = 0.20", "mu = 1e30"),
+     r"\[environment\]\.mu must lie in \[0, 1\] .*got 1e\+30"),
+    ("a 1 ns simulation step", lambda t: t.replace("step = 1e-3", "step = 1e-9"),
+     r"\[simulation\]\.step must lie in"),
+    ("a sensor at 1 GHz", lambda t: t.replace("strain_rate = 200.0", "strain_rate = 1e9"),
+     r"\[sensors\]\.strain_rate must lie in"),
+    ("a face of 1000 km", lambda t: t.replace("face_length = 300.0", "face_length = 1e6"),
+     r"\[seam\]\.face_length must lie in"),
+]
+
+
+@pytest.mark.parametrize(("what", "edit", "expected"), ABSURD, ids=[a[0] for a in ABSURD])
+@pytest.mark.parametrize("command", ["estimate", "simulate"])
+def test_absurd_parameter_values_are_out_of_range(shearer: Invoke, healthy_log: Path,
+                                                  tmp_path: Path, command: str, what: str,
+                                                  edit: object, expected: str) -> None:
+    test_malformed_parameter_file(shearer, healthy_log, tmp_path, command, what, edit,
+                                  expected)
+
+
+@pytest.mark.parametrize("gain", ["1e30", "1e-30", "1.7e9"])
+@pytest.mark.parametrize("command", ["estimate", "evaluate"])
+def test_calibration_gain_far_from_nominal_is_refused(shearer: Invoke, healthy_log: Path,
+                                                      tmp_path: Path, gain: str,
+                                                      command: str) -> None:
+    """Nominal K_eps_l is 8e8: 1.7e9 is just over the factor of 2 (GAIN_FACTOR_MAX)."""
+    cal = tmp_path / "cal.toml"
+    cal.write_text(GOOD_CALIBRATION.replace("K_eps_l = 8.0e8", f"K_eps_l = {gain}", 1))
+    args = (["estimate", healthy_log, "-o", tmp_path / "est", "-q"] if command == "estimate"
+            else ["evaluate", healthy_log, "--designs", "step", "-q"])
+    r = shearer(*args, "--calibration", cal, code=3)
+    assert "[gains].K_eps_l" in error_line(r) and "factor of 2" in error_line(r)
+    assert "line 4" in error_line(r)
+    assert sorted(os.listdir(tmp_path)) == ["cal.toml"]
+
+
+def test_calibration_gain_within_range_is_used(shearer: Invoke, healthy_log: Path,
+                                               tmp_path: Path) -> None:
+    cal = tmp_path / "cal.toml"
+    cal.write_text(GOOD_CALIBRATION.replace("K_eps_l = 8.0e8", "K_eps_l = 1.5e9", 1))
+    shearer("estimate", healthy_log, "-o", tmp_path / "est", "-q", "--no-smoother",
+            "--calibration", cal)
+    assert (tmp_path / "est.parquet").exists()
