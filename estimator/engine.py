@@ -12,7 +12,6 @@ plus the backward recursion on a long one.
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import chi2
 
+from formats.atomic import scratch_directory
 from model.lacing import pick_orders
 from model.params import ShearerParams
 from model.plant import FORCE_NAMES, N_STATE
@@ -251,7 +251,7 @@ class Engine:
         """
         seg = self.segment
         retain_from = self.grid.n_steps - self.store_budget // _store_bytes(self.n, self.n_f)
-        with tempfile.TemporaryDirectory(prefix="shearer-smoother-") as tmp:
+        with scratch_directory("shearer-smoother-") as tmp:  # removed on a signal too
             # per chunk: (start, first, checkpoint or the kept store, gating runs)
             segs: list[list[tuple[int, bool, Path | dict[str, np.ndarray], np.ndarray]]] = []
             filtered: list[Path] = []

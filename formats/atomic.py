@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import stat
 import tempfile
@@ -36,6 +37,7 @@ __all__ = [
     "printable_path",
     "remove_directories_if_empty",
     "same_file",
+    "scratch_directory",
     "track_directory",
 ]
 
@@ -43,6 +45,7 @@ __all__ = [
 #: (removed by :func:`discard_pending` when a signal stops the process).
 _PENDING: set[Path] = set()
 _CREATED_DIRS: list[Path] = []
+_SCRATCH: set[Path] = set()
 _LOCK = threading.Lock()
 #: The signals whose delivery waits while a pair of outputs is renamed into place.
 _DEFERRED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -300,16 +303,35 @@ def remove_directories_if_empty(paths: Iterable[Path]) -> None:
 
 
 def discard_pending() -> None:
-    """Delete every temporary file not yet committed and the empty directories the
-    command created: what a signal handler calls before the process exits."""
+    """Delete every temporary file not yet committed, the empty directories the command
+    created and its scratch directories: what a signal handler calls before the process
+    exits."""
     with _LOCK:
         pending, dirs = list(_PENDING), list(_CREATED_DIRS)
         _PENDING.clear()
         _CREATED_DIRS.clear()
+        scratch = list(_SCRATCH)
+        _SCRATCH.clear()
     for tmp in pending:
         with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)
     remove_directories_if_empty(dirs)
+    for d in scratch:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def scratch_directory(prefix: str) -> Iterator[str]:
+    """A temporary directory (``tempfile.TemporaryDirectory``) that
+    :func:`discard_pending` also removes, with everything in it."""
+    with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
+        with _LOCK:
+            _SCRATCH.add(Path(tmp))
+        try:
+            yield tmp
+        finally:
+            with _LOCK:
+                _SCRATCH.discard(Path(tmp))
 
 
 # --- checks before any work --------------------------------------------------------------

@@ -72,3 +72,37 @@ def test_signals_during_commit_are_held_until_the_pair_is_in_place(tmp_path: Pat
     finally:
         signal.signal(signal.SIGHUP, previous)
     assert seen == [(signal.SIGHUP, True)]
+
+
+def _wait_for(cond: object, proc: subprocess.Popen[str], what: str) -> None:
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while not cond():  # type: ignore[operator]
+        assert proc.poll() is None, (what, proc.communicate())
+        assert time.monotonic() < deadline, f"{what} did not happen"
+        time.sleep(0.02)
+
+
+def test_signal_during_the_smoother_removes_its_scratch_directory(tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    log = tmp_path / "run.mcap"
+    subprocess.run([sys.executable, "-m", "shearer_cli.main", "simulate", "--scenario",
+                    "plain-coal", "--duration", "300", "-o", str(log), "--quiet"],
+                   cwd=tmp_path, env=env, check=True)
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    proc = subprocess.Popen([sys.executable, "-m", "shearer_cli.main", "estimate", str(log),
+                             "-o", str(tmp_path / "est"), "--quiet"],
+                            cwd=tmp_path, env={**env, "TMPDIR": str(scratch)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        # the smoother's checkpoints: the forward pass has written some of them
+        _wait_for(lambda: any(scratch.glob("shearer-smoother-*/*")), proc, "a checkpoint")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=START_TIMEOUT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 143, err
+    assert list(scratch.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.mcap", "tmp"]
