@@ -88,13 +88,22 @@ def read_calibration(path: Path, nominal: tuple[float, float, float] | None = No
     except CalibrationFileError as err:
         raise CalibrationFileError(f"{path}: {err}") from err
     if nominal is not None:
-        for name, g, g0 in zip(GAIN_NAMES, cal.gains, nominal, strict=True):
-            if not g0 / GAIN_FACTOR_MAX <= g <= g0 * GAIN_FACTOR_MAX:
-                raise CalibrationFileError(
-                    f"{path}: [gains].{name} = {g:.6g} is more than a factor of "
-                    f"{GAIN_FACTOR_MAX:g} from its nominal {g0:.6g} N per unit strain (a "
-                    f"unit error or another machine's calibration){_line(text, 'gains', name)}")
+        bad = gain_out_of_range(cal.gains, nominal)
+        if bad:
+            raise CalibrationFileError(f"{path}: [gains].{bad}"
+                                       f"{_line(text, 'gains', bad.split(' ', 1)[0])}")
     return cal
+
+
+def gain_out_of_range(gains: tuple[float, ...], nominal: tuple[float, ...]) -> str:
+    """The first gain more than :data:`GAIN_FACTOR_MAX` from its nominal value, described
+    (``"K_eps_l = ... is more than a factor of 2 ..."``); "" if every gain is in range."""
+    for name, g, g0 in zip(GAIN_NAMES, gains, nominal, strict=True):
+        if not g0 / GAIN_FACTOR_MAX <= g <= g0 * GAIN_FACTOR_MAX:
+            return (f"{name} = {g:.6g} is more than a factor of {GAIN_FACTOR_MAX:g} from its "
+                    f"nominal {g0:.6g} N per unit strain (a unit error or another machine's "
+                    "calibration)")
+    return ""
 
 
 def _toml_value(v: Any) -> str:
@@ -102,7 +111,9 @@ def _toml_value(v: Any) -> str:
         return "true" if v else "false"
     if isinstance(v, int | float):
         return repr(float(v)) if isinstance(v, float) else str(v)
-    s = str(v).replace("\\", "\\\\").replace('"', '\\"')
+    # a file name's bytes that are not UTF-8 (lone surrogates in a str) become U+FFFD
+    text = str(v).encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+    s = text.replace("\\", "\\\\").replace('"', '\\"')
     return f'"{s}"'
 
 

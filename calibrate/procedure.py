@@ -39,7 +39,7 @@ from formats import Columns, LogReader
 from model.params import ShearerParams
 
 from . import segments as seg
-from .calibration_file import GAIN_NAMES, Calibration, write_calibration
+from .calibration_file import GAIN_NAMES, Calibration, gain_out_of_range, write_calibration
 from .errors import CalibrationError, ManoeuvreMissingError
 from .fit import GainFit, fit_arm_gain, fit_chassis_gain, robust_scale
 from .segments import Segment, SensorData, Windows
@@ -407,10 +407,11 @@ def calibrate_log(log: Path, output: Path, params: ShearerParams,
     ManoeuvreMissingError, CalibrationError
         See :func:`fit_log`.
     """
-    from formats.atomic import AtomicOutput
+    from formats.atomic import AtomicOutput, check_paths
     from formats.errors import OutputExistsError
 
     output = Path(output)
+    check_paths([("log", log)], [output])  # never over the log, --force or not
     if output.exists() and not overwrite:
         raise OutputExistsError(f"{output}: already exists (use --force to replace it)")
     if output.is_dir():
@@ -419,6 +420,10 @@ def calibrate_log(log: Path, output: Path, params: ShearerParams,
     AtomicOutput(output, overwrite=True).discard()
     result = fit_log(log, params, options, progress=progress)
     g, s = result.calibration.gains, result.calibration.sigma
+    bad = gain_out_of_range(g, params.strain.gains())
+    if bad:  # a file `estimate` would refuse is not written
+        raise CalibrationError(f"{log}: fitted {bad}; check the parameter file and the "
+                               "log's strain channels; nothing written")
     comment = "\n".join(f"{n} = {gi:.6g} +- {si:.2g} N per unit strain"
                         for n, gi, si in zip(GAIN_NAMES, g, s, strict=True))
     write_calibration(output, result.calibration, overwrite=overwrite, comment=comment)

@@ -156,6 +156,10 @@ def library_errors() -> Iterator[None]:
         fail(f"{err.filename or err}: permission denied", ExitCode.USAGE)
     except Exception as err:  # mapped below, re-raised when unknown
         code = exit_code_for(err)
+        if code is None and isinstance(err, UnicodeError):
+            # text the library could not encode: a file name of bytes that are not UTF-8
+            # that reached a place needing text; the input's, not a finding (exit 1)
+            code = ExitCode.BAD_INPUT
         if code is None and isinstance(err, OSError):
             # An operating-system error the library let through: still one line. Out of
             # space or a read-only file system concerns an output (usage), else an input.

@@ -146,3 +146,21 @@ def test_calibration_gain_within_range_is_used(shearer: Invoke, healthy_log: Pat
     shearer("estimate", healthy_log, "-o", tmp_path / "est", "-q", "--no-smoother",
             "--calibration", cal)
     assert (tmp_path / "est.parquet").exists()
+
+
+def test_calibrate_writes_no_gain_far_from_nominal(shearer: Invoke, healthy_log: Path,
+                                                   tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fit that lands a unit error away (strain read as microstrain) is not written:
+    `estimate` would refuse the file."""
+    from types import SimpleNamespace
+
+    import calibrate.procedure
+
+    fit = SimpleNamespace(calibration=SimpleNamespace(gains=(1.0e9, 8.0e8 * 1e-6, 8.0e8),
+                                                      sigma=(1e6, 1e-1, 1e6)))
+    monkeypatch.setattr(calibrate.procedure, "fit_log", lambda *_a, **_k: fit)
+    r = shearer("calibrate", healthy_log, "-o", tmp_path / "cal.toml", "-q", code=3)
+    assert "K_eps_l = 800 is more than a factor of 2" in error_line(r)
+    assert "nothing written" in error_line(r)
+    assert os.listdir(tmp_path) == []

@@ -266,6 +266,13 @@ def test_file_names_that_are_not_utf8(shearer: Invoke, healthy_log: Path,
     doc = json.loads((tmp_path / f"{name}.report" / "report.json").read_text())
     assert doc["input"]["log"].endswith("sh\ufffdift.mcap")
     shearer("recover", log, "-o", tmp_path / f"{name}.copy.mcap", "-q", code=0)
+    # a calibration file records its log's name: still valid UTF-8 TOML, and used
+    from calibrate.calibration_file import Calibration, read_calibration, write_calibration
+
+    cal = tmp_path / f"{name}.toml"
+    write_calibration(cal, Calibration((1e9, 8e8, 8e8), (1e6, 1e6, 1e6), {"log": str(log)}))
+    assert read_calibration(cal).source["log"].endswith("sh\ufffdift.mcap")
+    estimate(shearer, log, tmp_path / "with-cal", "--calibration", cal, code=0)
 
 
 def test_a_failed_report_leaves_no_directory(shearer: Invoke, tmp_path: Path) -> None:
@@ -299,3 +306,17 @@ def test_report_refuses_a_log_the_estimate_did_not_come_from(
     assert not (tmp_path / "rep").exists()
     shearer("report", parquet, "--log", healthy_log, "--out-dir", tmp_path / "rep", "-q",
             code=0)
+
+
+def test_text_a_file_name_cannot_become_is_one_line_not_a_traceback(
+        shearer: Invoke, healthy_log: Path, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The safety net under the cases above: never exit 1 (what --fail-on uses)."""
+    import estimator.pipeline
+
+    def encode(*_: Any, **__: Any) -> None:
+        os.fsdecode(b"\xff").encode("utf-8")
+
+    monkeypatch.setattr(estimator.pipeline, "estimate_log", encode)
+    r = estimate(shearer, healthy_log, tmp_path / "e", code=3)
+    assert "surrogates not allowed" in error_line(r)
