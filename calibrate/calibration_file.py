@@ -18,9 +18,11 @@ GAIN_NAMES = ("K_eps_c", "K_eps_l", "K_eps_r")
 #: Largest factor between a calibrated strain gain and its nominal value ([strain] of
 #: the parameter file). A bridge's gain departs from nominal by its gauge factor, its
 #: bonding and the section it sits on: tens of per cent (the simulator draws up to
-#: [faults].strain_gain_max, 15 %). A factor of 2 is a unit error (strain for
-#: microstrain is 1e6), a miswired bridge or another machine's file.
-GAIN_FACTOR_MAX = 2.0
+#: [faults].strain_gain_max, 15 %). Every unit error is a factor of 1e3 (mV/V for V/V)
+#: or 1e6 (strain for microstrain) and falls far outside; a gain a few times off is
+#: within, and left to the estimator's divergence test, which flags a calibration 3
+#: times off (docs/hardening.md, "Divergence").
+GAIN_FACTOR_MAX = 5.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,7 +99,7 @@ def read_calibration(path: Path, nominal: tuple[float, float, float] | None = No
 
 def gain_out_of_range(gains: tuple[float, ...], nominal: tuple[float, ...]) -> str:
     """The first gain more than :data:`GAIN_FACTOR_MAX` from its nominal value, described
-    (``"K_eps_l = ... is more than a factor of 2 ..."``); "" if every gain is in range."""
+    (``"K_eps_l = ... is more than a factor of 5 ..."``); "" if every gain is in range."""
     for name, g, g0 in zip(GAIN_NAMES, gains, nominal, strict=True):
         if not g0 / GAIN_FACTOR_MAX <= g <= g0 * GAIN_FACTOR_MAX:
             return (f"{name} = {g:.6g} is more than a factor of {GAIN_FACTOR_MAX:g} from its "

@@ -167,7 +167,7 @@ def test_recover_intact_and_refusals(shearer: Invoke, healthy_log: Path, tmp_pat
     r = shearer("recover", healthy_log, "-o", out, code=2)
     assert "already exists (use --force to replace it)" in error_line(r)
     shearer("recover", healthy_log, "-o", out, "--force", code=0)
-    assert "cannot write over its source" in error_line(
+    assert "is the input log" in error_line(
         shearer("recover", out, "-o", out, "--force", code=2))
     assert "does not exist" in error_line(
         shearer("recover", healthy_log, "-o", tmp_path / "no" / "x.mcap", code=2))

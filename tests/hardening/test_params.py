@@ -123,18 +123,19 @@ def test_absurd_parameter_values_are_out_of_range(shearer: Invoke, healthy_log: 
                                   expected)
 
 
-@pytest.mark.parametrize("gain", ["1e30", "1e-30", "1.7e9"])
+@pytest.mark.parametrize("gain", ["1e30", "1e-30", "4.1e9", "800.0"])
 @pytest.mark.parametrize("command", ["estimate", "evaluate"])
 def test_calibration_gain_far_from_nominal_is_refused(shearer: Invoke, healthy_log: Path,
                                                       tmp_path: Path, gain: str,
                                                       command: str) -> None:
-    """Nominal K_eps_l is 8e8: 1.7e9 is just over the factor of 2 (GAIN_FACTOR_MAX)."""
+    """Nominal K_eps_l is 8e8: 4.1e9 is just over the factor of 5 (GAIN_FACTOR_MAX); 800 is
+    the gain in N per microstrain (a unit error of 1e6)."""
     cal = tmp_path / "cal.toml"
     cal.write_text(GOOD_CALIBRATION.replace("K_eps_l = 8.0e8", f"K_eps_l = {gain}", 1))
     args = (["estimate", healthy_log, "-o", tmp_path / "est", "-q"] if command == "estimate"
             else ["evaluate", healthy_log, "--designs", "step", "-q"])
     r = shearer(*args, "--calibration", cal, code=3)
-    assert "[gains].K_eps_l" in error_line(r) and "factor of 2" in error_line(r)
+    assert "[gains].K_eps_l" in error_line(r) and "factor of 5" in error_line(r)
     assert "line 4" in error_line(r)
     assert sorted(os.listdir(tmp_path)) == ["cal.toml"]
 
@@ -142,7 +143,7 @@ def test_calibration_gain_far_from_nominal_is_refused(shearer: Invoke, healthy_l
 def test_calibration_gain_within_range_is_used(shearer: Invoke, healthy_log: Path,
                                                tmp_path: Path) -> None:
     cal = tmp_path / "cal.toml"
-    cal.write_text(GOOD_CALIBRATION.replace("K_eps_l = 8.0e8", "K_eps_l = 1.5e9", 1))
+    cal.write_text(GOOD_CALIBRATION.replace("K_eps_l = 8.0e8", "K_eps_l = 2.4e9", 1))
     shearer("estimate", healthy_log, "-o", tmp_path / "est", "-q", "--no-smoother",
             "--calibration", cal)
     assert (tmp_path / "est.parquet").exists()
@@ -161,6 +162,6 @@ def test_calibrate_writes_no_gain_far_from_nominal(shearer: Invoke, healthy_log:
                                                       sigma=(1e6, 1e-1, 1e6)))
     monkeypatch.setattr(calibrate.procedure, "fit_log", lambda *_a, **_k: fit)
     r = shearer("calibrate", healthy_log, "-o", tmp_path / "cal.toml", "-q", code=3)
-    assert "K_eps_l = 800 is more than a factor of 2" in error_line(r)
+    assert "K_eps_l = 800 is more than a factor of 5" in error_line(r)
     assert "nothing written" in error_line(r)
     assert os.listdir(tmp_path) == []

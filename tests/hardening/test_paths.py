@@ -228,6 +228,7 @@ def test_inputs_that_are_not_files_are_refused_unread(shearer: Invoke, healthy_l
     assert "expected a regular file" in error_line(r)
     for args in (("calibrate", path, "-o", tmp_path / "c.toml", "-q"),
                  ("recover", path, "-o", tmp_path / "r.mcap"),
+                 ("evaluate", path, "--designs", "step", "-q"),
                  ("report", f"{path}", "-o", tmp_path / "rep", "-q")):
         assert "expected a regular file" in error_line(shearer(*args, code=3))
     assert sorted(p.name for p in tmp_path.iterdir()) == (

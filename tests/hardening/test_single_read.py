@@ -74,6 +74,8 @@ def test_one_read_and_span_reads_agree(shearer: Invoke, span: Span, tmp_path: Pa
     log = _log(kind, span, tmp_path)
     args = () if kind == "healthy" else ("--no-smoother",)  # the smoother once: time
     a, b = tmp_path / "out-a" / "est", tmp_path / "out-b" / "est"
+    a.parent.mkdir()
+    b.parent.mkdir()  # estimate creates no directory (a missing one is refused)
     one = estimate(shearer, log, a, code=code, args=args)
     monkeypatch.setattr(estimator.pipeline, "READ_BUDGET", 0)
     spans = estimate(shearer, log, b, code=code, args=args)
