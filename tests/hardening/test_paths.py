@@ -181,13 +181,15 @@ def umask_027() -> Iterator[None]:
         os.umask(old)
 
 
-def test_calibration_file_follows_the_umask(tmp_path: Path, umask_027: None) -> None:
+def test_outputs_follow_the_umask(shearer: Invoke, healthy_log: Path, tmp_path: Path,
+                                  umask_027: None) -> None:
     from calibrate.calibration_file import Calibration, write_calibration
 
     out = tmp_path / "cal.toml"
-    write_calibration(out, Calibration((1e9, 8e8, 8e8), (1e6, 1e6, 1e6)))
-    assert stat.S_IMODE(out.stat().st_mode) == 0o640
-    assert [p.name for p in tmp_path.iterdir()] == ["cal.toml"]
+    write_calibration(out, Calibration((1e9, 8e8, 8e8), (1e6, 1e6, 1e6)))  # was 0600
+    estimate(shearer, healthy_log, tmp_path / "est", code=0)
+    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in tmp_path.iterdir()}
+    assert modes == {"cal.toml": 0o640, "est.parquet": 0o640, "est.mcap": 0o640}
 
 
 # --- output names and directories (exit 2, nothing created) -----------------------------
