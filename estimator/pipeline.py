@@ -52,8 +52,8 @@ from .noise import EkfNoise, tuning_for
 from .problem import GROUPS, INPUT_FIELDS, Grid, build_problem
 from .timebase import ChannelData, TimeAudit, TimeSpan, audit_log, mask_steps, read_and_audit
 
-__all__ = ["EngineRun", "EstimateOptions", "EstimateResult", "estimate_log", "read_span",
-           "required_topics", "run_engine"]
+__all__ = ["EngineRun", "EstimateOptions", "EstimateResult", "estimate_log", "output_paths",
+           "read_span", "required_topics", "run_engine"]
 
 ProgressFn = Callable[[float, float], None]
 MARGIN_NS = 200_000_000
@@ -261,6 +261,20 @@ def _grid(reader: LogReader, times: TimeAudit, dt: float) -> Grid:
     return Grid(t0, dt, int(n))
 
 
+def output_paths(out_prefix: Path) -> tuple[Path, Path]:
+    """``PREFIX.parquet`` and ``PREFIX.mcap``.
+
+    Raises
+    ------
+    UnwritableOutputError
+        The prefix has no file name (``""``, ``.``, ``..``: it would write ``..parquet``).
+    """
+    if Path(out_prefix).name in ("", ".", ".."):
+        raise UnwritableOutputError(f"{os.fsdecode(out_prefix)!r}: is not a file name; the "
+                                    "output prefix names PREFIX.parquet and PREFIX.mcap")
+    return Path(f"{out_prefix}.parquet"), Path(f"{out_prefix}.mcap")
+
+
 def estimate_log(
     log: Path,
     out_prefix: Path,
@@ -276,11 +290,7 @@ def estimate_log(
     :mod:`formats.errors` and :mod:`estimator.errors`; never leaves a partial output.
     """
     started = time.perf_counter()
-    parquet_path = Path(f"{out_prefix}.parquet")
-    mcap_path = Path(f"{out_prefix}.mcap")
-    if Path(out_prefix).name in ("", ".", ".."):
-        raise UnwritableOutputError(f"{os.fsdecode(out_prefix)!r}: is not a file name; the "
-                                    "output prefix names PREFIX.parquet and PREFIX.mcap")
+    parquet_path, mcap_path = output_paths(out_prefix)
     # an output over the log (a link to it included) is refused, --force or not; and a
     # missing output directory is refused here, before the run, and never created
     check_paths([("log", log)], [parquet_path, mcap_path])

@@ -59,16 +59,14 @@ def estimate(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Estimate F_n, F_x, F_y and T_c of both drums from the sensors of LOG."""
-    from estimator.pipeline import EstimateOptions, estimate_log
+    from estimator.pipeline import EstimateOptions, estimate_log, output_paths
     from formats.atomic import check_paths, printable_path
     from model.params import load_params
 
     prefix = output if output is not None else Path.cwd() / f"{log.stem}.estimate"
     with library_errors():
         check_paths([("log", log), ("parameter file", params),
-                     ("calibration file", calibration)],
-                    [] if prefix.name in ("", ".", "..") else
-                    [Path(f"{prefix}.parquet"), Path(f"{prefix}.mcap")])
+                     ("calibration file", calibration)], output_paths(prefix))
         machine = load_params(params)
         gains, source = None, "nominal"
         if calibration is not None:
