@@ -209,7 +209,26 @@ def _resolve_log(est: Estimate, given: Path | None, *, explicit: bool = False,
                 warnings.append(f"{cand}: not the log {est.path} was estimated from (its "
                                 "content changed); the report does not use it")
             return None
+    if "\ufffd" in src:
+        return _find_by_fingerprint(est)
     return None
+
+
+#: Most logs next to an estimate whose fingerprints are compared with its source's
+#: (2 MiB read of each) when the source's name cannot be written back to bytes.
+MAX_FINGERPRINT_CANDIDATES = 50
+
+
+def _find_by_fingerprint(est: Estimate) -> Path | None:
+    """The log next to the estimate with the fingerprint it records: for a source_log
+    whose name held bytes that are not UTF-8 (recorded with U+FFFD, so not found by it)."""
+    from formats.atomic import log_fingerprint
+
+    recorded = est.metadata.get("source_log_fingerprint")
+    if not recorded:
+        return None
+    candidates = sorted(est.path.parent.glob("*.mcap"))[:MAX_FINGERPRINT_CANDIDATES]
+    return next((c for c in candidates if log_fingerprint(c) == recorded), None)
 
 
 def _is_source(est: Estimate, log: Path, warnings: list[str] | None) -> bool:

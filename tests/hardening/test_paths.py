@@ -268,6 +268,12 @@ def test_file_names_that_are_not_utf8(shearer: Invoke, healthy_log: Path,
 
     doc = json.loads((tmp_path / f"{name}.report" / "report.json").read_text())
     assert doc["input"]["log"].endswith("sh\ufffdift.mcap")
+    # without --log: found next to the estimate by its fingerprint, not by its name
+    shearer("report", tmp_path / f"{name}.est.parquet", "--out-dir", tmp_path / "by-print",
+            "-q", code=0)
+    doc = json.loads((tmp_path / "by-print" / "report.json").read_text())
+    assert doc["input"]["log"] is not None
+    assert doc["input"]["log"].endswith("sh\ufffdift.mcap")
     shearer("recover", log, "-o", tmp_path / f"{name}.copy.mcap", "-q", code=0)
     # a calibration file records its log's name: still valid UTF-8 TOML, and used
     from calibrate.calibration_file import Calibration, read_calibration, write_calibration
