@@ -9,6 +9,7 @@ reports the file, the key and the line of anything wrong.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import math
 import re
@@ -41,14 +42,23 @@ __all__ = [
     "ShearerParams",
     "ShiftParams",
     "SimulationParams",
+    "SensorToleranceParams",
     "SkidParams",
     "StrainParams",
+    "TemperatureParams",
+    "ToleranceParams",
+    "Transducer",
     "default_params_path",
     "load_params",
 ]
 
-#: The parameter-file layout this code reads.
-FORMAT_VERSION = 2
+#: The parameter-file layout this code writes and reads.
+FORMAT_VERSION = 3
+#: Older layouts it still reads: version 2 has no [tolerance], [sensor_tolerance] or
+#: [temperature] (the built-in ones stand in for them, see :func:`load_params`).
+READABLE_VERSIONS = (2, 3)
+#: The sections version 3 added.
+_V3_SECTIONS = ("tolerance", "sensor_tolerance", "temperature")
 
 Constraint = Literal["positive", "nonnegative", "fraction", "any", "count"]
 
@@ -252,6 +262,163 @@ class SensorParams(_Section):
         return self.inclinometer_density * math.sqrt(self.inclinometer_rate)
 
 
+def _tol(scale: Literal["relative", "absolute"], doc: str) -> Any:
+    """A tolerance field: a 1-sigma relative to the nominal value, or in SI units."""
+    return field(metadata={"constraint": "nonnegative", "doc": doc, "scale": scale})
+
+
+@dataclass(frozen=True, slots=True)
+class ToleranceParams(_Section):
+    """How far a real machine is from its catalogue figures: one standard deviation each.
+
+    physics.md "The machine as it is, not as the catalogue says". A ``relative`` field
+    is a fraction of the nominal value, an ``absolute`` one is in metres. The skid
+    friction is a range, not a sigma: along the face and over a shift it takes values in
+    ``[mu_min, mu_max]`` with its median at ``[environment].mu`` (see :meth:`mu_sd`).
+    """
+
+    M_c: float = _tol("relative", "chassis mass [-]")
+    M_a: float = _tol("relative", "arm + drum mass [-]")
+    J_c: float = _tol("relative", "chassis inertia [-]")
+    J_a: float = _tol("relative", "arm inertia [-]")
+    J_d: float = _tol("relative", "cutter drive inertia [-]")
+    M_h: float = _tol("relative", "haulage drive reflected mass [-]")
+    P: float = _tol("absolute", "pivot offset [m]")
+    Q: float = _tol("absolute", "pivot offset [m]")
+    L_r: float = _tol("absolute", "pivot to drum axis [m]")
+    S_s: float = _tol("absolute", "CM to skids [m]")
+    R_s: float = _tol("absolute", "CM to skids [m]")
+    R_h: float = _tol("absolute", "CM to sprocket [m]")
+    L_theta: float = _tol("relative", "pivot to drum axis, tangential [-]")
+    K_r: float = _tol("relative", "pivot to arm CM, radial [-]")
+    K_theta: float = _tol("relative", "pivot to arm CM, tangential [-]")
+    mu_min: float = _p("nonnegative", "least skid friction along the face [-]")
+    mu_max: float = _p("positive", "largest skid friction along the face [-]")
+    mu_length: float = _p("positive", "correlation length of the friction along the face [m]")
+    mu_drift_share: float = _p("fraction", "share of the friction's variation that drifts "
+                                           "over time rather than along the face [-]")
+    mu_drift_time: float = _p("positive", "correlation time of the drift [s]")
+
+    def __post_init__(self) -> None:
+        _check(self)
+        if not self.mu_min < self.mu_max:
+            raise ValueError(f"mu_max must exceed mu_min ({self.mu_min!r}), got "
+                             f"{self.mu_max!r}")
+
+    @staticmethod
+    def parameter_names() -> tuple[str, ...]:
+        """The rigid-body parameters that carry a tolerance (``mu`` aside)."""
+        return tuple(f.name for f in fields(ToleranceParams) if "scale" in f.metadata)
+
+    def sd(self, name: str, nominal: float) -> float:
+        """1-sigma of parameter ``name`` in SI units, given its nominal value."""
+        f = next(f for f in fields(self) if f.name == name and "scale" in f.metadata)
+        value = float(getattr(self, name))
+        return value * abs(nominal) if f.metadata["scale"] == "relative" else value
+
+    def mu_latent_mean(self, mu_nominal: float) -> float:
+        """The mean ``m`` of the unit Gaussian ``Z`` behind the friction field.
+
+        The friction is :math:`\mu = \mu_{min} + (\mu_{max} - \mu_{min}) \Phi(Z)`,
+        :math:`Z \sim N(m, 1)`, so it stays inside the range and its median is the
+        nominal value: :math:`m = \Phi^{-1}((\mu - \mu_{min}) / (\mu_{max} - \mu_{min}))`.
+        """
+        from statistics import NormalDist
+
+        share = (mu_nominal - self.mu_min) / (self.mu_max - self.mu_min)
+        return NormalDist().inv_cdf(share)
+
+    def mu_sd(self, mu_nominal: float) -> float:
+        """Standard deviation of the friction about the field's distribution (quadrature)."""
+        m = self.mu_latent_mean(mu_nominal)
+        z, w = np.polynomial.hermite_e.hermegauss(64)
+        w = w / w.sum()
+        phi = np.array([0.5 * (1.0 + math.erf((m + zi) / math.sqrt(2.0))) for zi in z])
+        mu = self.mu_min + (self.mu_max - self.mu_min) * phi
+        mean = float(w @ mu)
+        return float(math.sqrt(w @ (mu - mean) ** 2))
+
+
+@dataclass(frozen=True, slots=True)
+class SensorToleranceParams(_Section):
+    """Transducer errors beyond white noise: gains, zeros, biases, drift (1-sigma each).
+
+    physics.md "The machine as it is" and domain-facts.md section 6. Zeros of the drive
+    torques, haulage forces and cylinder moments are fractions of their full scale; the
+    rest is SI (rad, m/s^2, rad/s) or microstrain as named. The strain gains' tolerance
+    is ``[faults].strain_gain_sd`` (it predates this section).
+    """
+
+    drive_torque_fs: float = _p(doc="drive torque full scale at the drum [N m]")
+    drive_torque_gain: float = _p("nonnegative", "gain error [-]")
+    drive_torque_zero: float = _p("nonnegative", "zero error [of full scale]")
+    haulage_force_fs: float = _p(doc="haulage force full scale per drive [N]")
+    haulage_force_gain: float = _p("nonnegative", "gain error [-]")
+    haulage_force_zero: float = _p("nonnegative", "zero error [of full scale]")
+    cylinder_moment_fs: float = _p(doc="cylinder moment full scale [N m]")
+    cylinder_moment_gain: float = _p("nonnegative", "gain error [-]")
+    cylinder_moment_zero: float = _p("nonnegative", "zero error [of full scale]")
+    cylinder_seal: float = _p("nonnegative", "seal friction against the ram motion "
+                                             "[of full scale]")
+    seal_speed: float = _p(doc="ram speed over which the seal friction reverses [rad/s]")
+    arm_angle_zero: float = _p("nonnegative", "arm angle zero error [rad]")
+    inclinometer_zero: float = _p("nonnegative", "inclinometer zero error [rad]")
+    accel_bias: float = _p("nonnegative", "accelerometer bias at the ambient "
+                                          "temperature [m/s^2]")
+    accel_scale: float = _p("nonnegative", "accelerometer scale error [-]")
+    accel_tempco: float = _p("nonnegative", "accelerometer offset tempco [m/s^2/K]")
+    gyro_bias: float = _p("nonnegative", "gyro bias [rad/s]")
+    strain_zero: float = _p("nonnegative", "strain zero after installation [microstrain]")
+    strain_tempco_min: float = _p("nonnegative", "least thermal drift of a strain zero "
+                                                 "[microstrain/K]")
+    strain_tempco_max: float = _p("nonnegative", "largest thermal drift [microstrain/K]")
+
+    def __post_init__(self) -> None:
+        _check(self)
+        if self.strain_tempco_max < self.strain_tempco_min:
+            raise ValueError(f"strain_tempco_max must be >= strain_tempco_min "
+                             f"({self.strain_tempco_min!r}), got {self.strain_tempco_max!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class TemperatureParams(_Section):
+    """The machine's temperature over a shift: a first-order thermal model.
+
+    physics.md: 15 deg C rising to 35 deg C while cutting, falling in stops. The
+    temperature relaxes with ``time_constant`` towards ``cutting`` while a cutter drive
+    runs and towards ``ambient`` otherwise; a log starts at ``ambient``.
+    """
+
+    ambient: float = _p("any", "ambient (and start) temperature [deg C]")
+    cutting: float = _p("any", "temperature the machine approaches while cutting [deg C]")
+    time_constant: float = _p(doc="heating and cooling time constant [s]")
+
+
+@dataclass(frozen=True, slots=True)
+class ParameterTolerance:
+    """A physical parameter as the estimator knows it: nominal value and 1-sigma (SI)."""
+
+    name: str
+    nominal: float
+    sd: float
+
+
+@dataclass(frozen=True, slots=True)
+class Transducer:
+    """A logged transducer's error beyond its white noise, one standard deviation each.
+
+    ``gain_sd`` is a fraction of the reading; ``zero_sd`` is in the channel's SI unit
+    (``unit``; strain in microstrain as logged). ``drift_sd`` is the zero's drift per
+    kelvin of machine temperature (same unit per K; 0 where none is modelled).
+    """
+
+    name: str
+    unit: str
+    gain_sd: float
+    zero_sd: float
+    drift_sd: float = 0.0
+
+
 # --- simulator-only sections (sim/); the estimator and calibration never read them ---
 
 
@@ -341,6 +508,9 @@ _SECTIONS: dict[str, type[_Section]] = {
     "hydraulics": HydraulicsParams,
     "skids": SkidParams,
     "sensors": SensorParams,
+    "tolerance": ToleranceParams,
+    "sensor_tolerance": SensorToleranceParams,
+    "temperature": TemperatureParams,
     "simulation": SimulationParams,
     "geology": GeologyParams,
     "drives": DrivesParams,
@@ -368,6 +538,9 @@ class ShearerParams:
     hydraulics: HydraulicsParams
     skids: SkidParams
     sensors: SensorParams
+    tolerance: ToleranceParams
+    sensor_tolerance: SensorToleranceParams
+    temperature: TemperatureParams
     simulation: SimulationParams
     geology: GeologyParams
     drives: DrivesParams
@@ -387,6 +560,50 @@ class ShearerParams:
         for name in _SECTIONS:
             out[name] = dataclasses.asdict(getattr(self, name))
         return out
+
+    def parameter_tolerances(self) -> dict[str, ParameterTolerance]:
+        """Each uncertain physical parameter: nominal value and 1-sigma, SI.
+
+        The rigid-body parameters of ``[tolerance]`` (chassis and arm) and the skid
+        friction ``mu`` (its sd over the face's friction field, :meth:`ToleranceParams.mu_sd`).
+        """
+        tol = self.tolerance
+        out: dict[str, ParameterTolerance] = {}
+        for name in tol.parameter_names():
+            section = self.chassis if hasattr(self.chassis, name) else self.arm
+            nominal = float(getattr(section, name))
+            out[name] = ParameterTolerance(name, nominal, tol.sd(name, nominal))
+        mu = self.environment.mu
+        out["mu"] = ParameterTolerance("mu", mu, tol.mu_sd(mu))
+        return out
+
+    def transducer_tolerances(self) -> dict[str, Transducer]:
+        """Each kind of logged transducer: gain sd (fraction), zero sd and drift sd (SI).
+
+        Kinds: ``drive_torque``, ``haulage_force``, ``cylinder_moment``, ``arm_angle``,
+        ``inclinometer``, ``accelerometer``, ``gyro``, ``strain``. The cylinder moment's
+        seal friction (a fixed ``[sensor_tolerance].cylinder_seal`` of full scale against
+        the ram motion) and the accelerometers' drift (per K) are the named fields.
+        """
+        st = self.sensor_tolerance
+        # a strain zero's drift magnitude is uniform in [min, max] with a random sign
+        lo, hi = st.strain_tempco_min, st.strain_tempco_max
+        strain_drift = math.sqrt((lo * lo + lo * hi + hi * hi) / 3.0)
+        return {
+            "drive_torque": Transducer("drive_torque", "N m", st.drive_torque_gain,
+                                       st.drive_torque_zero * st.drive_torque_fs),
+            "haulage_force": Transducer("haulage_force", "N", st.haulage_force_gain,
+                                        st.haulage_force_zero * st.haulage_force_fs),
+            "cylinder_moment": Transducer("cylinder_moment", "N m", st.cylinder_moment_gain,
+                                          st.cylinder_moment_zero * st.cylinder_moment_fs),
+            "arm_angle": Transducer("arm_angle", "rad", 0.0, st.arm_angle_zero),
+            "inclinometer": Transducer("inclinometer", "rad", 0.0, st.inclinometer_zero),
+            "accelerometer": Transducer("accelerometer", "m/s^2", st.accel_scale,
+                                        st.accel_bias, st.accel_tempco),
+            "gyro": Transducer("gyro", "rad/s", 0.0, st.gyro_bias),
+            "strain": Transducer("strain", "microstrain", self.faults.strain_gain_sd,
+                                 st.strain_zero, strain_drift),
+        }
 
     def plant_vector(self) -> np.ndarray:
         """The rigid-body constants packed for compiled kernels (see :mod:`model.plant`)."""
@@ -451,6 +668,11 @@ def _build(cls: type[T], table: Any, section: str, path: str, text: str) -> T:
         raise ParamsError(f"{where}: [{section}].{err}{at}") from err
 
 
+@functools.cache
+def _builtin() -> ShearerParams:
+    return load_params(None)
+
+
 def load_params(path: str | Path | None = None) -> ShearerParams:
     """Load and validate a parameter file (the shipped defaults when ``path`` is None).
 
@@ -460,6 +682,11 @@ def load_params(path: str | Path | None = None) -> ShearerParams:
         The file is missing or unreadable, is not TOML, has the wrong
         ``format_version``, misses a key, has an unknown key, or holds an invalid
         value. The message names the file, the key and the line.
+
+    Notes
+    -----
+    A version-2 file (before the tolerances) still loads: its ``[tolerance]``,
+    ``[sensor_tolerance]`` and ``[temperature]`` are the built-in file's.
     """
     file = Path(path) if path is not None else default_params_path()
     shown = str(file) if path is not None else "built-in parameters"
@@ -476,24 +703,36 @@ def load_params(path: str | Path | None = None) -> ShearerParams:
     except tomllib.TOMLDecodeError as err:
         raise ParamsError(f"{file}: not valid TOML: {err}") from err
     version = data.get("format_version")
-    if version != FORMAT_VERSION:
-        raise ParamsError(
-            f"{file}: format_version is {version!r}, this shearer reads {FORMAT_VERSION}"
-        )
+    if version not in READABLE_VERSIONS:
+        readable = " or ".join(str(v) for v in READABLE_VERSIONS)
+        raise ParamsError(f"{file}: format_version is {version!r}, this shearer reads {readable}")
     name = data.get("name")
     if not isinstance(name, str):
         raise ParamsError(f"{file}: missing key name (a string)")
     unknown = [k for k in data if k not in _SECTIONS and k not in ("format_version", "name")]
+    if version < 3:
+        unknown += [k for k in _V3_SECTIONS if k in data]
     if unknown:
         line = _line_of(text, unknown[0], None)
+        newer = " (format_version 3 and later)" if unknown[0] in _V3_SECTIONS else ""
         raise ParamsError(
-            f"{file}: unknown section [{unknown[0]}]" + (f" (line {line})" if line else "")
+            f"{file}: unknown section [{unknown[0]}]{newer}" + (f" (line {line})" if line else "")
         )
     sections: dict[str, Any] = {}
     for section, cls in _SECTIONS.items():
+        if section not in data and version < 3 and section in _V3_SECTIONS:
+            # A version-2 file predates the tolerances: the built-in machine's stand in.
+            sections[section] = getattr(_builtin(), section)
+            continue
         if section not in data:
             raise ParamsError(f"{file}: missing section [{section}]")
         sections[section] = _build(cls, data[section], section, str(file), text)
+    tol, mu = sections["tolerance"], sections["environment"].mu
+    if not tol.mu_min <= mu <= tol.mu_max:
+        line = _line_of(text, "environment", "mu")
+        raise ParamsError(f"{file}: [environment].mu {mu!r} lies outside [tolerance].mu_min.."
+                          f"mu_max ({tol.mu_min!r}..{tol.mu_max!r})"
+                          + (f", line {line}" if line else ""))
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
     return ShearerParams(
         name=name, format_version=version, source=shown, digest=digest, **sections
