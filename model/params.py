@@ -728,9 +728,9 @@ def load_params(path: str | Path | None = None) -> ShearerParams:
             raise ParamsError(f"{file}: missing section [{section}]")
         sections[section] = _build(cls, data[section], section, str(file), text)
     tol, mu = sections["tolerance"], sections["environment"].mu
-    if not tol.mu_min <= mu <= tol.mu_max:
+    if not tol.mu_min < mu < tol.mu_max:
         line = _line_of(text, "environment", "mu")
-        raise ParamsError(f"{file}: [environment].mu {mu!r} lies outside [tolerance].mu_min.."
+        raise ParamsError(f"{file}: [environment].mu {mu!r} must lie inside [tolerance].mu_min.."
                           f"mu_max ({tol.mu_min!r}..{tol.mu_max!r})"
                           + (f", line {line}" if line else ""))
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]

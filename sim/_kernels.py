@@ -34,6 +34,8 @@ pick from +x.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from model._jit import kernel
@@ -90,7 +92,15 @@ C_RATIO1 = 35      # K_c ratio of material code 1 (shale)
 C_RATIO2 = 36      # ... code 2 (sandstone)
 C_EDGE_H = 37      # chip thickness at which the edge force is fully built up [m]
 C_BREAKOUT = 38    # breakout length at a free surface over the chip thickness [-]
-N_CV = 39
+C_MU_FIELD = 39    # 1: the skid friction follows the face's field (F_MU) and drift; 0: pv's mu
+C_MU_MIN = 40      # least friction of the field [-]
+C_MU_SPAN = 41     # mu_max - mu_min [-]
+C_MU_D0 = 42       # friction drift term at the block's first step (sim.machine.friction_drift)
+C_MU_D1 = 43       # ... its change per step over the block
+C_T_AMB = 44       # ambient temperature [deg C]
+C_T_CUT = 45       # temperature approached while a cutter drive runs [deg C]
+C_T_TAU = 46       # thermal time constant [s]
+N_CV = 47
 
 # --- face grid rows ``face[k, i]`` at x = x0 + i dx -------------------------------------
 F_PAN = 0          # pan top (skid contact) height [m]
@@ -104,7 +114,8 @@ F_FLOOR_PLAN = 7   # ... for the trailing drum's bottom [m]
 F_BENCH = 8        # top of what the leading drum left on this pass [m]
 F_PLY = 9          # ply hardness multiplier by height above the planned floor: cell i at
                    # height i dx (the seam's layering; same step as the face grid) [-]
-N_FACE = 10
+F_MU = 10          # latent skid-friction field along the face (sim.machine.friction_field)
+N_FACE = 11
 
 # --- pass vector ``ps`` -----------------------------------------------------------------
 P_DIR = 0          # +1 cutting towards +x (right drum leads), -1 towards -x
@@ -139,7 +150,10 @@ Z_LOCKL = 20       # cylinder lock angles (beta) moved by horizon control [rad]
 Z_LOCKR = 21
 Z_LC = 22          # load-control speed factor [-]
 Z_VREF = 23        # ramped haulage speed reference [m/s]
-NZ = 24
+Z_TEMP = 24        # machine temperature [deg C]
+NZ = 25
+
+_SQRT_HALF = math.sqrt(0.5)
 
 #: Nominal rotation sense of the drums: left counter-clockwise, right clockwise.
 DRUM_SIGN = (1.0, -1.0)
@@ -158,6 +172,7 @@ REC_NAMES = (
     "roof_depth_l", "roof_depth_r", "floor_depth_l", "floor_depth_r",
     "roof_mat_l", "roof_mat_r", "floor_mat_l", "floor_mat_r",
     "wear_l", "wear_r", "s_f", "v_ref", "load_factor",
+    "mu_l", "mu_r", "lock_rate_l", "lock_rate_r", "temperature",
 )
 N_REC = len(REC_NAMES)
 R_XD = 14
@@ -176,6 +191,9 @@ R_WEAR = 59
 R_SF = 61
 R_VREF = 62
 R_LC = 63
+R_MU = 64
+R_LOCKRATE = 66
+R_TEMP = 68
 
 
 @kernel
@@ -462,16 +480,21 @@ def cut_drum(d: int, X_c: float, Y_c: float, theta_d: float, t: float, leading: 
 @kernel
 def derivative(z: np.ndarray, pv: np.ndarray, cv: np.ndarray, face: np.ndarray,
                cut: np.ndarray, v_cmd: float, on_l: float, on_r: float, bias: float,
-               bcmd_l: float, bcmd_r: float, dz: np.ndarray, yf: np.ndarray,
-               u: np.ndarray) -> float:
-    r"""Time derivative of the full simulator state; fills ``dz``, ``yf`` and ``u``.
+               bcmd_l: float, bcmd_r: float, drift: float, dz: np.ndarray, yf: np.ndarray,
+               u: np.ndarray, mus: np.ndarray) -> float:
+    r"""Time derivative of the full simulator state; fills ``dz``, ``yf``, ``u``, ``mus``.
 
     - Rigid body: :math:`\dot q = x_p`, :math:`M \dot x_p = f_p(x_p, y_f, u, \theta_p)`,
       Eq. (4)-(7), exact variant (:func:`model.plant.rhs`).
     - Skids (physics.md "supports"): spring-damper on the conveyor pans under each skid,
       unilateral, :math:`F_n = \max(k\delta + c\dot\delta, 0)` for :math:`\delta > 0`;
       Coulomb friction :math:`F_f = \mu F_n s_f`,
-      :math:`s_f = \tanh(\dot d / v_s)` (Sec. 2 of the paper).
+      :math:`s_f = \tanh(\dot d / v_s)` (Sec. 2 of the paper). With ``C_MU_FIELD`` each
+      skid's :math:`\mu` (``mus``) is the face's friction at the skid,
+      :math:`\mu_{min} + (\mu_{max} - \mu_{min})\Phi(Z)`, ``Z`` the latent field
+      ``F_MU`` there plus ``drift`` (:func:`sim.machine.friction_field`, physics.md "The
+      machine as it is"); Eq. (7) holds the skids' friction as a sum, so the plant sees
+      the normal-force weighted mean of the two.
     - Ranging cylinders: stiff rotational springs about the lock angle that horizon
       control moves at most at ``ram_rate``: :math:`M_r = K_h(\beta_{lock} - \beta) -
       C_h \dot\beta`.
@@ -481,6 +504,9 @@ def derivative(z: np.ndarray, pv: np.ndarray, cv: np.ndarray, face: np.ndarray,
       limit and lag, split between the drives with the load-share bias
       (``F_hr - F_hl = 2 bias``); load control scales the reference down when the
       filtered cutter load exceeds ``load_control_start``.
+    - Machine temperature (physics.md "machine temperature over a shift"): first order,
+      :math:`\dot T = (T_\infty - T)/\tau` with :math:`T_\infty` = ``C_T_CUT`` while a
+      cutter drive runs and ``C_T_AMB`` otherwise.
 
     Returns the friction direction factor ``s_f``.
     """
@@ -495,10 +521,17 @@ def derivative(z: np.ndarray, pv: np.ndarray, cv: np.ndarray, face: np.ndarray,
     # --- skids on the pans ---
     S_s, R_s = pv[iS_s], pv[iR_s]
     F_n = np.zeros(2)
+    field = cv[C_MU_FIELD] > 0.5
     for k in range(2):
         side = -1.0 if k == 0 else 1.0
         ra, rb = side * S_s, -R_s
         xs = x + ra * c - rb * s
+        if field:
+            z_mu, _ = grid_interp(face[F_MU], xs, cv)
+            mus[k] = cv[C_MU_MIN] + cv[C_MU_SPAN] * 0.5 * (1.0 + math.erf(
+                (z_mu + drift) * _SQRT_HALF))
+        else:
+            mus[k] = pv[imu]
         ys = y + ra * s + rb * c
         xs_d = xd - thd * (ra * s + rb * c)
         ys_d = yd + thd * (ra * c - rb * s)
@@ -548,6 +581,8 @@ def derivative(z: np.ndarray, pv: np.ndarray, cv: np.ndarray, face: np.ndarray,
     dz[Z_FHL] = (F_cmd_l - z[Z_FHL]) / cv[C_FLAG]
     dz[Z_FHR] = (F_cmd_r - z[Z_FHR]) / cv[C_FLAG]
     dz[Z_ODO] = v_sprocket
+    t_inf = cv[C_T_CUT] if (on_l > 0.5 or on_r > 0.5) else cv[C_T_AMB]
+    dz[Z_TEMP] = (t_inf - z[Z_TEMP]) / cv[C_T_TAU]
     # --- rigid body, Eq. (4) ---
     yf[0] = F_n[0]
     yf[1] = F_n[1]
@@ -560,7 +595,13 @@ def derivative(z: np.ndarray, pv: np.ndarray, cv: np.ndarray, face: np.ndarray,
     u[4] = M_rl
     u[5] = M_rr
     M = mass_matrix(theta_p, pv)
-    f = rhs(x_p, yf, u, theta_p, pv, s_f, True)
+    pv_f = pv
+    if field:
+        pv_f = pv.copy()
+        F_sum = F_n[0] + F_n[1]
+        pv_f[imu] = ((mus[0] * F_n[0] + mus[1] * F_n[1]) / F_sum if F_sum > 0.0
+                     else 0.5 * (mus[0] + mus[1]))
+    f = rhs(x_p, yf, u, theta_p, pv_f, s_f, True)
     acc_out = np.empty(7)
     spd_solve(M, f, acc_out)
     for k in range(7):
@@ -597,6 +638,7 @@ def integrate_block(z: np.ndarray, n0: int, n_steps: int, pv: np.ndarray, cv: np
     u = np.empty(6)
     cut = np.empty(6)
     cut_out = np.empty(8)
+    mus = np.empty(2)
     n_grid = face.shape[1]
     n_cmd = cmd.shape[0]
     direction = ps[P_DIR]
@@ -646,8 +688,9 @@ def integrate_block(z: np.ndarray, n0: int, n_steps: int, pv: np.ndarray, cv: np
         ps[P_BENCH_IDX] = float(i_now if (i_now - i_last) * step_dir > 0 else i_last)
         bcmd_l, bcmd_r = arm_command(z, pv, cv, face, direction)
         # --- RK4 ---
+        drift = cv[C_MU_D0] + cv[C_MU_D1] * k
         s_f = derivative(z, pv, cv, face, cut, v_cmd, on_l, on_r, bias, bcmd_l, bcmd_r,
-                         k1, yf, u)
+                         drift, k1, yf, u, mus)
         # record the continuous signals at t (stage 1)
         for m in range(7):
             rec[k, m] = z[Z_Q + m]
@@ -655,9 +698,13 @@ def integrate_block(z: np.ndarray, n0: int, n_steps: int, pv: np.ndarray, cv: np
             rec[k, R_XD + m] = k1[Z_XP + m]
         for m in range(8):
             rec[k, R_YF + m] = yf[m]
-        mu_s = pv[imu] * s_f
-        rec[k, R_FF] = mu_s * yf[0]
-        rec[k, R_FF + 1] = mu_s * yf[1]
+        rec[k, R_FF] = mus[0] * s_f * yf[0]
+        rec[k, R_FF + 1] = mus[1] * s_f * yf[1]
+        rec[k, R_MU] = mus[0]
+        rec[k, R_MU + 1] = mus[1]
+        rec[k, R_LOCKRATE] = k1[Z_LOCKL]
+        rec[k, R_LOCKRATE + 1] = k1[Z_LOCKR]
+        rec[k, R_TEMP] = z[Z_TEMP]
         for m in range(6):
             rec[k, R_U + m] = u[m]
         theta_p = np.empty(3)
@@ -669,6 +716,8 @@ def integrate_block(z: np.ndarray, n0: int, n_steps: int, pv: np.ndarray, cv: np
         for m in range(8):
             rec[k, R_HA + m] = ha[m]
         D_y, D_u = h_eps_jacobians(theta_p, pv, s_f)
+        D_y[0, 0] = mus[0] * s_f     # Eq. (24) with each skid's own friction
+        D_y[0, 1] = -mus[1] * s_f
         eps = D_y @ yf + D_u @ u
         for m in range(3):
             rec[k, R_EPS + m] = eps[m]
@@ -680,12 +729,15 @@ def integrate_block(z: np.ndarray, n0: int, n_steps: int, pv: np.ndarray, cv: np
         rec[k, R_LC] = z[Z_LC]
         for m in range(nz):
             zt[m] = z[m] + 0.5 * dt * k1[m]
-        derivative(zt, pv, cv, face, cut, v_cmd, on_l, on_r, bias, bcmd_l, bcmd_r, k2, yf, u)
+        derivative(zt, pv, cv, face, cut, v_cmd, on_l, on_r, bias, bcmd_l, bcmd_r, drift,
+                   k2, yf, u, mus)
         for m in range(nz):
             zt[m] = z[m] + 0.5 * dt * k2[m]
-        derivative(zt, pv, cv, face, cut, v_cmd, on_l, on_r, bias, bcmd_l, bcmd_r, k3, yf, u)
+        derivative(zt, pv, cv, face, cut, v_cmd, on_l, on_r, bias, bcmd_l, bcmd_r, drift,
+                   k3, yf, u, mus)
         for m in range(nz):
             zt[m] = z[m] + dt * k3[m]
-        derivative(zt, pv, cv, face, cut, v_cmd, on_l, on_r, bias, bcmd_l, bcmd_r, k4, yf, u)
+        derivative(zt, pv, cv, face, cut, v_cmd, on_l, on_r, bias, bcmd_l, bcmd_r, drift,
+                   k4, yf, u, mus)
         for m in range(nz):
             z[m] += dt / 6.0 * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])

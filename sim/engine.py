@@ -8,8 +8,11 @@ start the travel direction is set, the coal of the new web gets a new hardness f
 the bench is reset and the pick state re-armed.
 
 Random streams are independent children of one :class:`numpy.random.SeedSequence` of
-the seed (geology, hardness, chip breakage, sensor noise, strain gains), so a seed
-fixes every byte of the output.
+the seed (geology, hardness, chip breakage, sensor noise, the ideal machine's strain
+gains, skid friction), so a seed and a machine (:func:`sim.machine.draw_machine`, its
+own stream) fix every byte of the output. The run integrates the machine's true
+parameters; the skid friction follows the face's friction field and drifts with time
+unless the machine is the ideal one.
 """
 
 from __future__ import annotations
@@ -26,10 +29,19 @@ from model.params import ShearerParams
 from . import _kernels as kern
 from .events import ContactTracker, TruthEvent
 from .geology import build_face, hardness_profile, random_bands
-from .machine import pack_constants, rest_state, true_strain_gains
+from .machine import (
+    DEFAULT_MACHINE,
+    Machine,
+    draw_machine,
+    friction_drift,
+    friction_field,
+    pack_constants,
+    rest_state,
+    true_strain_gains,
+)
 from .scenarios import PassSpec, Scenario
 
-__all__ = ["Block", "RunResult", "Streams", "run"]
+__all__ = ["Block", "RunResult", "Streams", "machine_gains", "run"]
 
 _NO_FRONT = -1.0e12
 _DRUM_INDEX = {"left": 0, "right": 1}
@@ -54,6 +66,7 @@ class RunResult:
     scenario: Scenario
     gains: np.ndarray
     lacing: Lacing
+    machine: Machine
     events: list[TruthEvent] = field(default_factory=list)
     n_steps: int = 0
 
@@ -67,10 +80,11 @@ class Streams:
     chip: np.random.Generator
     noise: np.random.Generator
     gains: np.random.Generator
+    friction: np.random.Generator
 
     @classmethod
     def from_seed(cls, seed: int) -> Streams:
-        children = np.random.SeedSequence(seed).spawn(5)
+        children = np.random.SeedSequence(seed).spawn(6)
         return cls(*(np.random.default_rng(c) for c in children))
 
 
@@ -119,20 +133,33 @@ def _command_table(scenario: Scenario) -> np.ndarray:
     return cmd
 
 
+def machine_gains(machine: Machine, params: ShearerParams, seed: int) -> np.ndarray:
+    """The strain gains of ``machine`` in a run of ``seed`` (the ideal one draws them from
+    the seed, :func:`sim.machine.ideal_machine`)."""
+    if machine.strain_gains is not None:
+        return np.array(machine.strain_gains)
+    return true_strain_gains(params, Streams.from_seed(seed).gains)
+
+
 def run(scenario: Scenario, params: ShearerParams, on_block: Callable[[Block], None], *,
-        epoch_ns: int = 0, progress: ProgressFn | None = None,
+        machine: Machine | None = None, epoch_ns: int = 0, progress: ProgressFn | None = None,
         kernel: Callable[..., None] | None = None) -> RunResult:
     """Integrate ``scenario`` and give every block to ``on_block`` (in time order).
 
-    ``kernel`` replaces :func:`sim._kernels.integrate_block` (the tests pass its NumPy
-    twin). The block's ``rec`` is a view into a reused buffer: consume it in
-    ``on_block``.
+    ``params`` is the parameter file (the catalogue machine); ``machine`` the machine
+    that runs (default: :func:`sim.machine.draw_machine` of :data:`DEFAULT_MACHINE`),
+    whose true parameters the physics integrates. ``kernel`` replaces
+    :func:`sim._kernels.integrate_block` (the tests pass its NumPy twin). The block's
+    ``rec`` is a view into a reused buffer: consume it in ``on_block``.
     """
+    if machine is None:
+        machine = draw_machine(params, DEFAULT_MACHINE)
+    gains = machine_gains(machine, params, scenario.seed)
+    params = machine.params
     dt = params.simulation.step
     step_ns = round(dt * 1e9)
     integrate = kern.integrate_block if kernel is None else kernel
     streams = Streams.from_seed(scenario.seed)
-    gains = true_strain_gains(params, streams.gains)
     bands = scenario.bands if scenario.bands is not None else random_bands(params,
                                                                            streams.geology)
     face = build_face(params, bands, streams.geology)
@@ -141,6 +168,10 @@ def run(scenario: Scenario, params: ShearerParams, on_block: Callable[[Block], N
     cv = pack_constants(params)
     cv[kern.C_GX0] = face.x0_m
     cv[kern.C_GDX] = face.dx_m
+    if machine.friction_varies:
+        cv[kern.C_MU_FIELD] = 1.0
+        face.rows[kern.F_MU] = friction_field(face.rows.shape[1], params, streams.friction)
+    drift = friction_drift(None, 0.0, params, streams.friction)
     theta_d0 = (float(streams.geology.uniform(0, 2 * math.pi)),
                 float(streams.geology.uniform(0, 2 * math.pi)))
     z = rest_state(params, face, scenario.x0_m, scenario.passes[0].direction, theta_d0)
@@ -159,7 +190,7 @@ def run(scenario: Scenario, params: ShearerParams, on_block: Callable[[Block], N
     n_total = round(scenario.duration_s / dt)
     pass_steps = [round(p.t_start_s / dt) for p in scenario.passes] + [n_total]
     tracker = ContactTracker(params, epoch_ns, step_ns)
-    result = RunResult(scenario, gains, lacing)
+    result = RunResult(scenario, gains, lacing, machine)
     failures = sorted(scenario.pick_failures, key=lambda f: f.t_s)
     f_next = 0
     for p_index, spec in enumerate(scenario.passes):
@@ -176,6 +207,11 @@ def run(scenario: Scenario, params: ShearerParams, on_block: Callable[[Block], N
             rnd = streams.chip.standard_normal((2, n_rand))
             rnd_idx[:] = 0
             block_rec = rec[:nb]
+            # the friction drift, linear over the block between its values at the ends
+            drift_end = friction_drift(drift, nb * dt, params, streams.friction)
+            cv[kern.C_MU_D0] = drift
+            cv[kern.C_MU_D1] = (drift_end - drift) / nb
+            drift = drift_end
             integrate(z, n, nb, pv, cv, face.rows, ps, lac_cos, lac_sin, lacing.line_of_pick,
                       lacing.line_width_m, lacing.line_start_m, lost, pk, s_last, rnd,
                       rnd_idx, wear, cmd, block_rec)

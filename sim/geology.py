@@ -37,6 +37,7 @@ __all__ = [
     "Band",
     "Face",
     "build_face",
+    "gaussian_ar1",
     "hardness_profile",
     "ply_profile",
     "random_bands",
@@ -107,23 +108,14 @@ def _smoothing_weights(step: float, width: float) -> np.ndarray:
     return np.asarray(w / w.sum())
 
 
-def _lognormal_ar1(n: int, step: float, length: float, log_var: float,
-                   rng: np.random.Generator, average: float = 0.0) -> np.ndarray:
-    r"""Unit-mean lognormal field on a grid: AR(1) Gaussian, exponential correlation.
+def gaussian_ar1(n: int, step: float, length: float, rng: np.random.Generator,
+                 average: float = 0.0) -> np.ndarray:
+    r"""Unit-variance Gaussian field on a grid: AR(1), exponential correlation.
 
     :math:`g_i = \rho g_{i-1} + \sqrt{1-\rho^2}\,\epsilon_i`, :math:`\rho = e^{-\Delta/\ell}`,
     averaged over ``average`` metres (:func:`_smoothing_weights`) and rescaled to unit
-    variance, then :math:`\eta = \exp(\sigma g - \sigma^2/2)` with :math:`\sigma^2` =
-    ``log_var``.
-
-    Why the average: a pick's force is set by the coal it breaks, its crushed zone and
-    chip, not by the hardness at a point, so what the picks see is the field averaged
-    over that zone. The exponential (Ornstein-Uhlenbeck) field itself is rough at every
-    scale: looked up point by point, its increments over a few centimetres of tip travel
-    would put content at high drum orders that no cut coal shows. The rescaling keeps
-    ``hardness_cov`` the CoV of the hardness the picks see.
+    variance.
     """
-    sigma = math.sqrt(log_var)
     rho = math.exp(-step / length)
     eps = rng.standard_normal(n)
     g = np.empty(n)
@@ -138,6 +130,23 @@ def _lognormal_ar1(n: int, step: float, length: float, log_var: float,
         g = np.convolve(np.pad(g, half, mode="reflect"), w, mode="valid")
         lag = np.abs(np.subtract.outer(np.arange(w.size), np.arange(w.size)))
         g /= math.sqrt(float(w @ (rho ** lag) @ w))   # variance of the averaged AR(1)
+    return g
+
+
+def _lognormal_ar1(n: int, step: float, length: float, log_var: float,
+                   rng: np.random.Generator, average: float = 0.0) -> np.ndarray:
+    r"""Unit-mean lognormal field on a grid: :math:`\eta = \exp(\sigma g - \sigma^2/2)`
+    with ``g`` from :func:`gaussian_ar1` and :math:`\sigma^2` = ``log_var``.
+
+    Why the average: a pick's force is set by the coal it breaks, its crushed zone and
+    chip, not by the hardness at a point, so what the picks see is the field averaged
+    over that zone. The exponential (Ornstein-Uhlenbeck) field itself is rough at every
+    scale: looked up point by point, its increments over a few centimetres of tip travel
+    would put content at high drum orders that no cut coal shows. The rescaling keeps
+    ``hardness_cov`` the CoV of the hardness the picks see.
+    """
+    sigma = math.sqrt(log_var)
+    g = gaussian_ar1(n, step, length, rng, average)
     return np.asarray(np.exp(sigma * g - 0.5 * sigma * sigma))
 
 

@@ -3,9 +3,12 @@
 :func:`simulate` is the library entry point of ``shearer simulate``: it builds the
 scenario, runs the engine and streams every block into a :class:`formats.LogWriter`
 (atomic: a temporary file renamed into place, nothing left behind on an error). The
-metadata records the machine parameters (``shearer.params``), the scenario
-(``shearer.scenario``) and the ground truth (``shearer.truth``: events and true strain
-gains). Log times start at ``[simulation].start_epoch_s`` so a seed gives the same bytes.
+metadata records the parameter file (``shearer.params``: the catalogue machine the
+estimator is told), the scenario (``shearer.scenario``) and the ground truth
+(``shearer.truth``: events, true strain gains, and under ``machine`` the drawn machine and
+every transducer error, with ``machine_number`` and ``ideal``). Nothing else in the log
+carries the machine's truth. Log times start at ``[simulation].start_epoch_s`` so a seed
+and a machine give the same bytes.
 """
 
 from __future__ import annotations
@@ -21,9 +24,9 @@ from typing import Any
 from formats import LogWriter, column_names
 from model.params import ShearerParams
 
-from .engine import Block, RunResult, Streams, run
+from .engine import Block, RunResult, Streams, machine_gains, run
 from .events import TruthEvent
-from .machine import true_strain_gains
+from .machine import DEFAULT_MACHINE, Machine, draw_machine, ideal_machine
 from .scenarios import Scenario, build_scenario
 from .sensors import channel_specs
 
@@ -43,6 +46,8 @@ class SimulationSummary:
     messages: int
     events: tuple[dict[str, Any], ...]
     strain_gains: tuple[float, float, float]
+    machine: int | None
+    ideal: bool
 
 
 def _iso(epoch_ns: int) -> str:
@@ -65,8 +70,10 @@ def _event_message(ev: TruthEvent, phase: str) -> dict[str, Any]:
 
 
 def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.PathLike[str], *,
-              overwrite: bool = False, progress: ProgressFn | None = None) -> SimulationSummary:
-    """Run ``scenario`` and write the log to ``out_path``.
+              machine: Machine | None = None, overwrite: bool = False,
+              progress: ProgressFn | None = None) -> SimulationSummary:
+    """Run ``scenario`` on ``machine`` (default: machine :data:`DEFAULT_MACHINE` drawn from
+    ``params``) and write the log to ``out_path``.
 
     Raises
     ------
@@ -79,11 +86,12 @@ def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.Path
     step_ns = round(params.simulation.step * 1e9)
     path = Path(out_path)
     count = 0
+    if machine is None:
+        machine = draw_machine(params, DEFAULT_MACHINE)
     streams = Streams.from_seed(scenario.seed)
-    # The same draw the engine makes from the seed: this machine's true gains.
-    gains = true_strain_gains(params, streams.gains)
+    gains = machine_gains(machine, params, scenario.seed)
     rng = streams.noise
-    specs = channel_specs(params, gains)
+    specs = channel_specs(machine.params, gains, machine.errors)
     renames = {s.topic: _field_case(s.msgtype) for s in specs}
     with LogWriter(path, overwrite=overwrite) as w:
         channels = [(s, w.add_channel(s.topic, s.msgtype, frame_id=s.frame_id)) for s in specs]
@@ -114,8 +122,8 @@ def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.Path
                     w.write(ev_ch, ev.end_time_ns, _event_message(ev, "end"))
                     count += 1
 
-        result: RunResult = run(scenario, params, on_block, epoch_ns=epoch_ns,
-                                progress=progress)
+        result: RunResult = run(scenario, params, on_block, machine=machine,
+                                epoch_ns=epoch_ns, progress=progress)
         events = [e.to_json() for e in result.events]
         w.add_metadata("shearer.params", {
             "content": json.dumps(params.to_dict(), sort_keys=True),
@@ -135,13 +143,18 @@ def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.Path
             "events": json.dumps(events, sort_keys=True),
             "strain_gains": json.dumps(dict(zip(("K_eps_c", "K_eps_l", "K_eps_r"), gains_t,
                                                 strict=True)), sort_keys=True),
+            "machine": json.dumps(machine.to_json(result.gains), sort_keys=True),
+            "machine_number": "" if machine.number is None else str(machine.number),
+            "ideal": "true" if machine.ideal else "false",
         })
     return SimulationSummary(path, scenario.name, scenario.seed, scenario.duration_s, count,
-                             tuple(events), (gains_t[0], gains_t[1], gains_t[2]))
+                             tuple(events), (gains_t[0], gains_t[1], gains_t[2]),
+                             machine.number, machine.ideal)
 
 
 def simulate(scenario: str, duration_s: float | None, seed: int, params: ShearerParams,
-             out_path: str | os.PathLike[str], *, overwrite: bool = False,
+             out_path: str | os.PathLike[str], *, machine: int = DEFAULT_MACHINE,
+             ideal: bool = False, overwrite: bool = False,
              progress: ProgressFn | None = None) -> SimulationSummary:
     """Simulate the named scenario and write its shift log (``shearer simulate``).
 
@@ -152,11 +165,18 @@ def simulate(scenario: str, duration_s: float | None, seed: int, params: Shearer
     duration_s : float or None
         Simulated time [s]; None for the scenario's default.
     seed : int
-        Fixes every random draw: the same seed gives the same bytes.
+        Fixes the run's random draws (geology, coal, friction field, noise, events): the
+        same seed and machine give the same bytes.
     params : ShearerParams
         The machine (:func:`model.params.load_params`).
     out_path : path
         The MCAP log to write.
+    machine : int
+        The machine number: its true parameters and transducer errors
+        (:func:`sim.machine.draw_machine`), the same in every run.
+    ideal : bool
+        The paper's matched world instead (:func:`sim.machine.ideal_machine`); ``machine``
+        is not used.
     overwrite : bool
         Replace an existing file.
     progress : callable, optional
@@ -166,8 +186,12 @@ def simulate(scenario: str, duration_s: float | None, seed: int, params: Shearer
     ------
     sim.errors.ScenarioError
         Unknown scenario.
+    ValueError
+        A negative machine number.
     formats.errors.FormatError
         The output exists (without ``overwrite``) or cannot be written.
     """
     sc = build_scenario(scenario, params, seed, duration_s)
-    return write_log(sc, params, out_path, overwrite=overwrite, progress=progress)
+    world = ideal_machine(params) if ideal else draw_machine(params, machine)
+    return write_log(sc, params, out_path, machine=world, overwrite=overwrite,
+                     progress=progress)
