@@ -39,10 +39,10 @@ __all__ = [
     "HydraulicsParams",
     "SeamParams",
     "SensorParams",
+    "SensorToleranceParams",
     "ShearerParams",
     "ShiftParams",
     "SimulationParams",
-    "SensorToleranceParams",
     "SkidParams",
     "StrainParams",
     "TemperatureParams",
@@ -317,7 +317,7 @@ class ToleranceParams(_Section):
         return value * abs(nominal) if f.metadata["scale"] == "relative" else value
 
     def mu_latent_mean(self, mu_nominal: float) -> float:
-        """The mean ``m`` of the unit Gaussian ``Z`` behind the friction field.
+        r"""The mean ``m`` of the unit Gaussian ``Z`` behind the friction field.
 
         The friction is :math:`\mu = \mu_{min} + (\mu_{max} - \mu_{min}) \Phi(Z)`,
         :math:`Z \sim N(m, 1)`, so it stays inside the range and its median is the

@@ -11,6 +11,7 @@ from formats.errors import FormatError, OutputExistsError, UnwritableOutputError
 from model.errors import ParamsError
 from model.params import load_params
 from sim import (
+    DEFAULT_MACHINE,
     SCENARIOS,
     DurationError,
     ScenarioError,
@@ -33,7 +34,11 @@ _HELP = (
     "control, stops, rock bands, lost picks and wear.\n\n"
     "calibration (576 s): flitting with the drums off while the haulage load-share bias is "
     "stepped, then a cut each way: the manoeuvres the strain-gauge calibration needs.\n\n"
-    "demo (180 s): start-up, a lost pick, a roof contact and a floor contact."
+    "demo (180 s): start-up, a lost pick, a roof contact and a floor contact.\n\n"
+    "The machine is not its parameter file: --machine N draws machine N's true masses, "
+    "geometry and transducer errors within the file's tolerances (the same machine for "
+    "every seed), and the skid friction varies along the face and drifts. --ideal runs "
+    "the matched world instead: the file's machine, perfect transducers, constant friction."
 )
 
 
@@ -49,7 +54,16 @@ def simulate_cmd(
                      help="Simulated time \\[s]: 90s, 10min, 8h or plain seconds "
                           "(default: the scenario's)."),
     ] = None,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed, >= 0 \\[-].")] = 1,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed of the run (coal, "
+                                      "friction, noise, events), >= 0 \\[-].")] = 1,
+    machine: Annotated[
+        int | None,
+        typer.Option("--machine", metavar="N",
+                     help=f"Machine number, >= 0: its true parameters and transducer errors "
+                          f"(default: {DEFAULT_MACHINE}).")] = None,
+    ideal: Annotated[bool, typer.Option(
+        "--ideal", help="The matched world: the file's machine, perfect transducers, "
+                        "constant friction (not with --machine).")] = False,
     params_file: Annotated[
         Path | None,
         typer.Option("--params", metavar="FILE",
@@ -63,6 +77,11 @@ def simulate_cmd(
 ) -> None:
     if seed < 0:
         fail(f"--seed must be >= 0, got {seed}", ExitCode.USAGE)
+    if machine is not None and machine < 0:
+        fail(f"--machine must be >= 0, got {machine}", ExitCode.USAGE)
+    if machine is not None and ideal:
+        fail("--machine and --ideal exclude each other (the ideal machine is the file's)",
+             ExitCode.USAGE)
     try:
         duration_s = None if duration is None else parse_duration(duration)
     except DurationError as err:
@@ -80,6 +99,7 @@ def simulate_cmd(
     try:
         with progress(f"simulating {scenario}", total_s, quiet=quiet) as update:
             simulate(scenario, duration_s, seed, params, output, overwrite=force,
+                     machine=DEFAULT_MACHINE if machine is None else machine, ideal=ideal,
                      progress=update)
     except OutputExistsError as err:
         fail(f"{err} (use --force to replace it)", ExitCode.USAGE)

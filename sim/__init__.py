@@ -6,8 +6,11 @@ heterogeneous coal and rock bands (:mod:`sim._kernels`, :mod:`sim.geology`,
 :mod:`model.lacing`), induction cutter motors, speed-controlled haulage with load control
 and load-share bias, hydraulic ranging cylinders under horizon control and spring-damper
 skids with Coulomb friction, all driving the exact rigid-body model of :mod:`model.plant`.
-Sensors sample the simulated physics at their own rates with COTS noise
-(:mod:`sim.sensors`); ground truth goes to ``/truth/...`` channels and metadata.
+Every machine differs from its parameter file within the file's tolerances, and its
+transducers carry gain, zero, bias and drift errors (:mod:`sim.machine`; ``ideal``: the
+paper's matched world). Sensors sample the simulated physics at their own rates with
+COTS noise (:mod:`sim.sensors`); ground truth goes to ``/truth/...`` channels and
+metadata.
 
 - :func:`simulate`: named scenario -> MCAP log (what ``shearer simulate`` calls);
 - :func:`run`: the engine, block by block, for analyses and tests;
@@ -22,6 +25,7 @@ from .duration import parse_duration
 from .engine import Block, RunResult, run
 from .errors import DurationError, ScenarioError, SimError
 from .geology import Band
+from .machine import DEFAULT_MACHINE, Machine, SensorErrors, draw_machine, ideal_machine
 from .recorder import SimulationSummary, simulate, write_log
 from .scenarios import (
     SCENARIOS,
@@ -34,20 +38,25 @@ from .scenarios import (
 )
 
 __all__ = [
+    "DEFAULT_MACHINE",
     "SCENARIOS",
     "Band",
     "Block",
     "Command",
     "DurationError",
+    "Machine",
     "PassSpec",
     "PickFailure",
     "RunResult",
     "Scenario",
     "ScenarioError",
+    "SensorErrors",
     "SimError",
     "SimulationSummary",
     "build_scenario",
     "default_duration",
+    "draw_machine",
+    "ideal_machine",
     "parse_duration",
     "run",
     "simulate",

@@ -87,7 +87,7 @@ def _band_shape(x: np.ndarray, band: Band, taper: float) -> np.ndarray:
     ramp = min(taper, 0.5 * (band.end_m - band.start_m))
     up = np.clip((x - band.start_m) / ramp, 0.0, 1.0)
     down = np.clip((band.end_m - x) / ramp, 0.0, 1.0)
-    return 0.5 - 0.5 * np.cos(math.pi * np.minimum(up, down))
+    return np.asarray(0.5 - 0.5 * np.cos(math.pi * np.minimum(up, down)))
 
 
 #: Length of coal a pick's force averages (boxcar-equivalent width) [m]: the breakage

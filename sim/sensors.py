@@ -107,7 +107,7 @@ def channel_specs(params: ShearerParams, gains: np.ndarray,
             if scale[k] == 0.0 and bias[k] == 0.0 and tempco[k] == 0.0:
                 return a
             dT = _c(rec, "temperature") - t_amb
-            return (1.0 + scale[k]) * a + bias[k] + tempco[k] * dT
+            return np.asarray((1.0 + scale[k]) * a + bias[k] + tempco[k] * dT)
 
         def build(rec: np.ndarray, rng: np.random.Generator) -> Columns:
             m = rec.shape[0]
