@@ -9,22 +9,24 @@ import numpy as np
 import pytest
 
 from model.params import ShearerParams, load_params
-from sim import Scenario, build_scenario, run
+from sim import Machine, Scenario, build_scenario, run
 
 #: Seed of the realism runs.
 SEED = 20260105
 
 
 def record(scenario: Scenario, params: ShearerParams, columns: list[str] | None = None,
-           kernel: Callable[..., None] | None = None) -> np.ndarray:
-    """Run a scenario and keep its whole 1 kHz record (or the named columns)."""
+           kernel: Callable[..., None] | None = None,
+           machine: Machine | None = None) -> np.ndarray:
+    """Run a scenario and keep its whole 1 kHz record (or the named columns), on
+    ``machine`` (default: the default machine drawn from ``params``)."""
     from tests.sim.analysis import COL
 
     idx = None if columns is None else [COL[c] for c in columns]
     rows: list[np.ndarray] = []
     run(scenario, params,
         lambda b: rows.append(b.rec.copy() if idx is None else b.rec[:, idx].copy()),
-        kernel=kernel)
+        kernel=kernel, machine=machine)
     return np.concatenate(rows)
 
 

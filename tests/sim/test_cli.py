@@ -33,6 +33,8 @@ def test_writes_a_log(tmp_path: Path) -> None:
     (["--duration", "-3s"], 2, "not a number"),
     (["--duration", "0"], 2, "must be positive"),
     (["--seed", "-1"], 2, "--seed must be >= 0"),
+    (["--machine", "-1"], 2, "--machine must be >= 0"),
+    (["--machine", "2", "--ideal"], 2, "--machine and --ideal exclude each other"),
 ])
 def test_usage_errors(tmp_path: Path, args: list[str], code: int, message: str) -> None:
     out = tmp_path / "x.mcap"
@@ -86,3 +88,20 @@ def test_parse_duration(text: str, seconds: float) -> None:
 def test_parse_duration_rejects(text: str) -> None:
     with pytest.raises(DurationError, match="duration"):
         parse_duration(text)
+
+
+@pytest.mark.parametrize(("args", "number", "ideal"), [
+    ([], "1", "false"), (["--machine", "4"], "4", "false"), (["--ideal"], "", "true")])
+def test_machine_and_ideal_reach_the_truth(tmp_path: Path, args: list[str], number: str,
+                                           ideal: str) -> None:
+    import json
+
+    from formats import LogReader
+
+    out = tmp_path / "x.mcap"
+    code, text = invoke("--scenario", "plain-coal", "--duration", "0.1s", "-o", str(out), *args)
+    assert code == 0, text
+    with LogReader(out) as r:
+        truth = r.metadata["shearer.truth"]
+    assert truth["machine_number"] == number and truth["ideal"] == ideal
+    assert json.loads(truth["machine"])["ideal"] is (ideal == "true")

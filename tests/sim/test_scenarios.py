@@ -58,7 +58,8 @@ def test_shift_slice_runs_with_sump_taper(sim_params: ShearerParams) -> None:
 
 def test_calibration_bias_steps_move_chassis_strain_force_only(
         sim_params: ShearerParams) -> None:
-    """Flitting, drums off: the Eq. (24) chassis force follows F_hr - F_hl exactly."""
+    """Flitting, drums off: the Eq. (24) chassis force follows F_hr - F_hl exactly, once
+    the skids' friction difference (the face's friction varies under them) is taken out."""
     sc = build_scenario("calibration", sim_params, SEED, 110.0)
     rec = record(sc, sim_params)
     t = np.arange(rec.shape[0]) * DT
@@ -66,15 +67,33 @@ def test_calibration_bias_steps_move_chassis_strain_force_only(
     for k in range(7):
         m = (t > 20.0 + 12 * k + 6) & (t < 20.0 + 12 * (k + 1))
         levels.append([rec[m, COL[c]].mean() for c in
-                       ("eps_force_c", "F_hr", "F_hl", "x_dot", "F_fl", "T_cr")])
+                       ("eps_force_c", "F_hr", "F_hl", "x_dot", "F_fl", "F_fr", "T_cr")])
     lv = np.array(levels)
     bias = np.array([0, 40e3, 0, -40e3, 80e3, -80e3, 0])
     d_haul = (lv[:, 1] - lv[:, 2]) - (lv[0, 1] - lv[0, 2])
     np.testing.assert_allclose(d_haul, 2 * bias, atol=0.5e3)
-    np.testing.assert_allclose(lv[:, 0] - lv[0, 0], d_haul, atol=0.5e3)
+    d_friction = (lv[:, 4] - lv[:, 5]) - (lv[0, 4] - lv[0, 5])
+    np.testing.assert_allclose(lv[:, 0] - lv[0, 0] - d_friction, d_haul, atol=0.5e3)
     np.testing.assert_allclose(lv[:, 3], sim_params.haulage.flit_speed, rtol=0.01)
-    np.testing.assert_allclose(lv[:, 4], lv[0, 4], rtol=0.01)   # same friction
-    assert np.abs(lv[:, 5]).max() == 0.0                        # no cutting
+    assert np.abs(lv[:, 6]).max() == 0.0                        # no cutting
+
+
+def test_skid_friction_stays_in_its_range_and_varies(sim_params: ShearerParams) -> None:
+    """The friction under each skid while flitting 30 m: within physics.md's 0.15-0.30,
+    and not constant (the face's friction field); the ideal machine's is the file's."""
+    from sim import ideal_machine
+
+    sc = build_scenario("calibration", sim_params, SEED, 110.0)
+    rec = record(sc, sim_params, ["mu_l", "mu_r", "F_fl", "F_nl", "x_dot"])
+    tol = sim_params.tolerance
+    assert tol.mu_min <= rec[:, :2].min() and rec[:, :2].max() <= tol.mu_max
+    assert np.ptp(rec[:, 0]) > 0.005
+    moving = np.abs(rec[:, 4]) > 0.2
+    ratio = np.abs(rec[moving, 2] / rec[moving, 3])     # |F_f| / F_n: tanh(v/v_s) = 1 here
+    np.testing.assert_allclose(ratio, rec[moving, 0], rtol=1e-6)
+    ideal = record(build_scenario("calibration", sim_params, SEED, 30.0), sim_params,
+                   ["mu_l", "mu_r"], machine=ideal_machine(sim_params))
+    assert np.all(ideal == sim_params.environment.mu)
 
 
 def test_calibration_then_cuts_with_both_drums(sim_params: ShearerParams) -> None:
