@@ -36,7 +36,8 @@ r"""Named scenarios: deterministic for a seed, built from the machine parameters
     150 s. Each arm thus trails (at the floor, where its axial load is large) in one of
     the two cuts, so the arm strains fix ``K_eps_l`` and ``K_eps_r``; the leading arm,
     ranged up at the roof, carries almost no axial load. The machine's true gains differ
-    from nominal (drawn from the seed, up to +-15 %).
+    from nominal (up to +-15 %; drawn with the machine, :func:`sim.machine.draw_machine`,
+    or from the seed for the ideal machine).
 
 ``demo`` (default 180 s)
     Start-up as in ``plain-coal``, steady cutting, then a lost pick on the leading (right)

@@ -1,6 +1,7 @@
 """Simulated calibration logs and their fits, shared by the calibration tests.
 
-Seeds: machines of seeds from 1000 on were never looked at while the procedure was
+Seeds (ideal world, ``simulate(..., ideal=True)``: the strain gains are drawn from the
+seed, nothing else differs from the parameter file): machines of seeds from 1000 on were never looked at while the procedure was
 developed (that used seeds 1-7). The two of the default run were picked from the
 simulator's gain draws alone (``sim.machine.true_strain_gains``, no fit involved):
 1000 has K_eps_l 12.6 % below and K_eps_c 9.4 % above nominal, 1014 K_eps_l 12.9 %
@@ -175,7 +176,10 @@ def calibrated(tmp_path_factory: pytest.TempPathFactory,
 
     def get(seed: int) -> Calibrated:
         if seed not in cache:
-            path = simulate("calibration", None, seed, cal_params, d / f"cal{seed}.mcap").path
+            # the matched world: the procedure's figures are for gains off nominal with
+            # everything else as the parameter file says (docs/calibration.md)
+            path = simulate("calibration", None, seed, cal_params, d / f"cal{seed}.mcap",
+                            ideal=True).path
             spikes = make_spikes(path) if seed == SPIKED_SEED else Spikes({})
             with spiked(spikes), truth_forbidden() as topics:
                 cache[seed] = Calibrated(path, fit_log(path, cal_params), topics)

@@ -36,7 +36,7 @@ def _mean_errors(log: Path, params: ShearerParams,
 
 def test_plain_coal_bias_with_nominal_gains_gone_with_calibration(
         tmp_path: Path, calibrated: Get, cal_params: ShearerParams) -> None:
-    log = simulate("plain-coal", None, SEED, cal_params, tmp_path / "pc.mcap").path
+    log = simulate("plain-coal", None, SEED, cal_params, tmp_path / "pc.mcap", ideal=True).path
     nominal = _mean_errors(log, cal_params, None)
     fitted = _mean_errors(log, cal_params, calibrated(SEED).result.calibration.gains)
     report = {n: (round(a, 3), round(b, 3)) for n, a, b in
@@ -52,6 +52,6 @@ def test_plain_coal_bias_with_nominal_gains_gone_with_calibration(
 @pytest.mark.parametrize("seed", [1014, *SLOW_SEEDS])
 def test_plain_coal_other_machines(tmp_path: Path, calibrated: Get,
                                    cal_params: ShearerParams, seed: int) -> None:
-    log = simulate("plain-coal", None, seed, cal_params, tmp_path / "pc.mcap").path
+    log = simulate("plain-coal", None, seed, cal_params, tmp_path / "pc.mcap", ideal=True).path
     fitted = _mean_errors(log, cal_params, calibrated(seed).result.calibration.gains)
     assert np.all(np.abs(fitted) < 0.1), dict(zip(FORCE_NAMES, fitted, strict=True))

@@ -94,8 +94,10 @@ def test_chunks_of_a_log_filter_as_the_whole(params: ShearerParams, synthetic) -
     # The transition into a chunk's first step starts from the step before it, so the
     # chunking (60 s in `shearer estimate`, 256 steps in the smoother's passes) leaves
     # the estimate as it is but for each chunk's own plant noise (Qc_p at its middle
-    # step): 9e-7 of the forces' scale here. When that transition took the chunk's last
-    # step's inputs instead, it kicked the forces by 3 % at every chunk.
+    # step): up to 1e-5 of the forces' scale here, with the known inputs' datasheet
+    # noise (0.75 % of full scale, physics.md) in that plant noise. When that transition
+    # took the chunk's last step's inputs instead, it kicked the forces by 3 % at every
+    # chunk.
     span, _, grid = synthetic
     design = DESIGNS["harmonic7-step-normal"]
 
@@ -107,7 +109,7 @@ def test_chunks_of_a_log_filter_as_the_whole(params: ShearerParams, synthetic) -
                                     stiction_speed=params.skids.stiction_speed)])
     parts = filtered(chunks(span, grid, params))
     scale = np.abs(whole).max(axis=0)
-    assert_close(parts / scale, whole / scale, rtol=0, atol=1e-5)
+    assert_close(parts / scale, whole / scale, rtol=0, atol=3e-5)
 
 
 def test_recovers_known_forces_filter_and_smoother(params: ShearerParams, synthetic) -> None:  # type: ignore[no-untyped-def]
@@ -121,11 +123,14 @@ def test_recovers_known_forces_filter_and_smoother(params: ShearerParams, synthe
     yt = truth_on_grid(truth, grid)
     ss = slice(200, 650)                       # past the start-up transient
     mean = np.abs(yt[ss].mean(axis=0))
-    for est, limit in ((filt, 2.5), (smooth, 2.0)):
+    # Bars for the datasheet noise of the known inputs (drive torques, haulage forces,
+    # cylinder moments 0.75 % of full scale, physics.md): worst filter RMSE 3.0 % (F_yl),
+    # smoother 2.3 %, worst |mean error| over these 9 s 0.36 % (F_yr).
+    for est, limit in ((filt, 3.5), (smooth, 2.75)):
         err = est[ss] - yt[ss]
         bias = 100 * np.abs(err.mean(axis=0)) / mean
         rmse = 100 * np.sqrt((err ** 2).mean(axis=0)) / mean
-        assert (bias < 0.35).all(), bias
+        assert (bias < 0.5).all(), bias
         assert (rmse < limit).all(), rmse
     rmse_f = np.sqrt(((filt[ss] - yt[ss]) ** 2).mean(axis=0))
     rmse_s = np.sqrt(((smooth[ss] - yt[ss]) ** 2).mean(axis=0))

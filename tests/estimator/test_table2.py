@@ -30,6 +30,15 @@ What is asserted, with its tolerance:
   1.09 % and seed 202's 1.251 %, and 1.09, 1.20, 1.22, 1.19, 1.35 % before the residual
   held the drum's pick lines (``pick_lines``), when 0.88 % of seed 13's F_yl mean lay
   beyond drum order 15, at the picks' passing orders 16, 34 and 36.
+
+Those figures were measured with the known inputs' noise at 0.25-0.5 % of full scale.
+The logs are now simulated in the matched world (``ideal=True``: the estimator's machine
+is the simulator's) but with physics.md's datasheet noise, 0.75 % of full scale on the
+drive torques, haulage forces and cylinder moments. On seed 2 that gives a worst
+|mean error| of 0.133 % (F_yl, every design alike: the cylinder moments' noise mean,
+about 0.06 % sd at this noise) and a worst harmonic-7 smoother RMSE of 1.54 % (F_yl), so
+the bars are :data:`BIAS_LIMIT` (about 4 sd of that noise floor) and
+:data:`WORST_LIMIT`. The slow seeds were not measured again at this noise.
 """
 
 from __future__ import annotations
@@ -45,11 +54,16 @@ from model.plant import FORCE_NAMES
 from sim import simulate
 
 DESIGNS = ("step", "offset-sine", "harmonic7", "harmonic7-step-normal")
+#: |mean error| bar [% of the fiducial mean] at the datasheet noise (module docstring).
+BIAS_LIMIT = 0.25
+#: Worst harmonic-7 smoother RMSE bar [%] at the datasheet noise (module docstring).
+WORST_LIMIT = 1.6
 CUTTING = slice(2, 8)
 
 
 def _table(tmp: Path, seed: int, params: ShearerParams) -> dict[tuple[str, str], dict]:
-    log = simulate("plain-coal", None, seed, params, tmp / f"pc{seed}.mcap").path
+    # the paper's Table 2 is the matched world: the estimator's machine is the simulator's
+    log = simulate("plain-coal", None, seed, params, tmp / f"pc{seed}.mcap", ideal=True).path
     scores = evaluate_log(log, params, DESIGNS, strain_gains=true_strain_gains(log))
     return {(s.design, s.variant): {"mean": np.array(s.mean_error_pct),
                                     "rmse": np.array(s.rmse_pct)} for s in scores}
@@ -72,12 +86,12 @@ def _check(t: dict[tuple[str, str], dict], bias_limit: float, worst_limit: float
 
 
 def test_table2_plain_coal(tmp_path: Path, params: ShearerParams) -> None:
-    _check(_table(tmp_path, 2, params), bias_limit=0.1, worst_limit=1.25)
+    _check(_table(tmp_path, 2, params), bias_limit=BIAS_LIMIT, worst_limit=WORST_LIMIT)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed,bias_limit,worst_limit",
-                         [(3, 0.1, 1.25), (11, 0.1, 1.25), (12, 0.1, 1.25), (13, 0.1, 1.25)])
+                         [(s, BIAS_LIMIT, WORST_LIMIT) for s in (3, 11, 12, 13)])
 def test_table2_other_seeds(tmp_path: Path, params: ShearerParams, seed: int,
                             bias_limit: float, worst_limit: float) -> None:
     _check(_table(tmp_path, seed, params), bias_limit=bias_limit, worst_limit=worst_limit)

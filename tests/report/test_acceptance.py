@@ -34,7 +34,8 @@ pytestmark = pytest.mark.slow
 def _report(tmp: Path, scenario: str, seed: int, duration: float | None,
             params: ShearerParams) -> dict[str, Any]:
     log = tmp / f"{scenario}{seed}.mcap"
-    simulate(scenario, duration, seed, params, log)
+    # the matched world (the detectors' thresholds were chosen there, docs/report.md)
+    simulate(scenario, duration, seed, params, log, ideal=True)
     est = estimate_log(log, tmp / f"{scenario}{seed}.estimate", params,
                        EstimateOptions(design="harmonic7-odd"))
     res = make_report(est.parquet, ReportOptions(out_dir=tmp / f"{scenario}{seed}.report",
