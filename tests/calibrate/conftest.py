@@ -1,11 +1,12 @@
 """Simulated calibration logs and their fits, shared by the calibration tests.
 
 Seeds (ideal world, ``simulate(..., ideal=True)``: the strain gains are drawn from the
-seed, nothing else differs from the parameter file): machines of seeds from 1000 on were never looked at while the procedure was
-developed (that used seeds 1-7). The two of the default run were picked from the
-simulator's gain draws alone (``sim.machine.true_strain_gains``, no fit involved):
-1000 has K_eps_l 12.6 % below and K_eps_c 9.4 % above nominal, 1014 K_eps_l 12.9 %
-above; the slow tests add 1001-1004 as they come. The true gains are read from the
+seed, nothing else differs from the parameter file): machines of seeds from 1000 on
+were never looked at while the procedure was developed (that used seeds 1-7). The two
+of the default run were picked from the simulator's gain draws alone
+(``sim.machine.true_strain_gains``, no fit involved): 1000 has K_eps_l 12.6 % below and
+K_eps_c 9.4 % above nominal, 1014 K_eps_l 12.9 % above; the slow tests add 1001-1004 as
+they come. The true gains are read from the
 log's ``shearer.truth`` metadata here only, never by the code under test.
 """
 

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
+import math
+import re
 from pathlib import Path
 
 import pytest
-
-import math
-import re
 
 from model.params import ParamsError, default_params_path, load_params
 

@@ -275,7 +275,8 @@ def test_friction_field_range_and_correlation_length(sim_params: ShearerParams) 
     for _ in range(100):
         field = friction_field(n, sim_params, rng)
         z = field + friction_drift(None, 0.0, sim_params, rng)
-        values.append(tol.mu_min + (tol.mu_max - tol.mu_min) * 0.5 * (1.0 + erf(z / math.sqrt(2.0))))
+        span = tol.mu_max - tol.mu_min
+        values.append(tol.mu_min + span * 0.5 * (1.0 + erf(z / math.sqrt(2.0))))
         # the along-face part alone (the drift is one offset over a face)
         fields.append(tol.mu_min + (tol.mu_max - tol.mu_min) * 0.5 * (1.0 + erf(
             (m + (field - m) / math.sqrt(1.0 - tol.mu_drift_share)) / math.sqrt(2.0))))
