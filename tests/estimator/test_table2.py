@@ -19,7 +19,8 @@ What is asserted, with its tolerance:
   helper acc4, 0.008 % and 0.000 %);
 - internal model principle: RMSE step >= offset-sine >= harmonic7 for the six cutting
   loads, filter and smoother;
-- the smoother below the filter for every force in every design that carries sinusoids
+- the smoother below the filter for every force that carries sinusoids (all but F_n in
+  harmonic7-step-normal) in every design that carries them
   (the step design's random walks follow the drum harmonics almost as fast as they are
   measured, so its smoother gains little: on seed 3 it loses 0.01-0.04 % on F_xr, F_yr);
 - the harmonic-7 designs' worst smoother RMSE within the issue's 1.25 % (harmonic7
@@ -79,7 +80,12 @@ def _check(t: dict[tuple[str, str], dict], bias_limit: float, worst_limit: float
         assert (step >= sine).all() and (sine >= h7).all(), (variant, step, sine, h7)
     for design in DESIGNS[1:]:
         f, s = r[(design, "filter")], r[(design, "smoother")]
-        assert (s < f).all(), (design, dict(zip(FORCE_NAMES, (s - f).round(3), strict=True)))
+        # harmonic7-step-normal carries no sinusoids on F_nl, F_nr (steps only): like the
+        # step design's, the smoother gains little there (seed 2: F_nl 0.439 % smoothed,
+        # 0.437 % filtered)
+        held = CUTTING if design == "harmonic7-step-normal" else slice(None)
+        assert (s[held] < f[held]).all(), (design, dict(zip(FORCE_NAMES, (s - f).round(3),
+                                                            strict=True)))
     for design in DESIGNS[2:]:
         s = r[(design, "smoother")]
         assert s.max() <= worst_limit, (design, dict(zip(FORCE_NAMES, s.round(2), strict=True)))
