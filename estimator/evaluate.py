@@ -16,6 +16,10 @@ filtered, so the error is correlated over seconds). It is the batch-means estima
 the steady steps in consecutive 10 s batches, the sd of the batch means over the root of
 their number. A mean error several times its sd is a bias of the estimator; one within
 two or three is the noise the span did not average out.
+
+Each force also gets the coverage of its reported sigma: the share of steady steps whose
+error is within two sigmas (95 % for a Gaussian error and an honest sigma; less where
+the estimator does not know what it does not know, more where it is too cautious).
 """
 
 from __future__ import annotations
@@ -67,6 +71,8 @@ class DesignScore:
     mean_error_sd_pct: tuple[float, ...]
     rmse_pct: tuple[float, ...]
     wall_s: float
+    #: share of steady steps with |error| <= 2 sigma (the reported sigma) [-]
+    coverage_2sigma: tuple[float, ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
         return {"design": self.design, "variant": self.variant,
@@ -75,6 +81,7 @@ class DesignScore:
                 "mean_error_sd_pct": {f: (None if np.isnan(v) else v) for f, v in
                                       zip(FORCE_NAMES, self.mean_error_sd_pct, strict=True)},
                 "rmse_pct": dict(zip(FORCE_NAMES, self.rmse_pct, strict=True)),
+                "coverage_2sigma": dict(zip(FORCE_NAMES, self.coverage_2sigma, strict=True)),
                 "wall_s": self.wall_s}
 
 
@@ -129,6 +136,7 @@ def _score(run: EngineRun, variant: str, truth: np.ndarray, mask: np.ndarray, de
            wall: float, dt: float) -> DesignScore:
     outs = run.smoothed if variant == "smoother" else run.filtered
     est = np.concatenate([o.forces for o in outs])
+    sigma = np.concatenate([o.sigma for o in outs])[mask]
     err = est[mask] - truth[mask]
     mean = truth[mask].mean(axis=0)
     scale = np.abs(mean)
@@ -138,21 +146,23 @@ def _score(run: EngineRun, variant: str, truth: np.ndarray, mask: np.ndarray, de
     return DesignScore(design, variant, tuple(mean.tolist()),
                        tuple((100 * err.mean(axis=0) / scale).tolist()),
                        tuple((100 * sd / scale).tolist()),
-                       tuple((100 * np.sqrt((err ** 2).mean(axis=0)) / scale).tolist()), wall)
+                       tuple((100 * np.sqrt((err ** 2).mean(axis=0)) / scale).tolist()), wall,
+                       tuple((np.abs(err) <= 2.0 * sigma).mean(axis=0).tolist()))
 
 
 def evaluate_log(log: Path, params: ShearerParams, designs: Sequence[str], *,
                  strain_gains: tuple[float, float, float] | None = None,
-                 dt: float = 0.02,
+                 dt: float = 0.02, consider: bool = False,
                  progress: Callable[[float, float], None] | None = None) -> list[DesignScore]:
-    """Table 2 rows (filter and smoother) for each design."""
+    """Table 2 rows (filter and smoother) for each design; with ``consider`` the sigmas
+    hold the parameter file's tolerances (:mod:`estimator.consider`)."""
     import time
 
     scores: list[DesignScore] = []
     with LogReader(log, allow_damaged=False) as reader:
         for i, design in enumerate(designs):
             options = EstimateOptions(design=design, smoother=True, dt=dt,
-                                      strain_gains=strain_gains)
+                                      strain_gains=strain_gains, consider=consider)
             started = time.perf_counter()
             run = run_engine(reader, params, options)
             wall = time.perf_counter() - started

@@ -8,6 +8,7 @@ the target directory and renamed into place only when complete.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -35,6 +36,7 @@ from model.params import ShearerParams
 from model.plant import FORCE_NAMES
 from model.shaping import get_design
 
+from .consider import ConsiderItem, consider_items, perturb
 from .consistency import Divergence, divergence_metadata, nis_divergence
 from .engine import ChunkOutput, Engine
 from .errors import (
@@ -77,6 +79,11 @@ class EstimateOptions:
     #: measurement kinds (MEASUREMENT_NAMES) to leave out, e.g. the arm strains while
     #: calibrating their gains
     exclude: tuple[str, ...] = ()
+    #: add the parameter and transducer tolerances to the sigmas (estimator.consider:
+    #: one more causal filter run per uncertain constant)
+    consider: bool = False
+    #: remaining sd of calibrated strain gains (fractions), from the calibration file
+    strain_gain_sd: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         get_design(self.design)
@@ -286,7 +293,7 @@ def estimate_log(
         meta.update(_audit_metadata(run))
         outputs = run.smoothed if options.smoother else run.filtered
         result = _write(iter(outputs), run.grid, parquet_path, mcap_path, meta, overwrite,
-                        _dropout_spans(run.times))
+                        _dropout_spans(run.times), run.consider)
     dropped, gated, damage, grid = run.dropped, run.gated, run.damage, run.grid
     result.dropped_nan = dropped
     result.gated = gated
@@ -331,6 +338,9 @@ class EngineRun:
     times: TimeAudit | None = None
     #: stretches where the filter was inconsistent with the log (estimator.consistency)
     divergence: list[Divergence] = field(default_factory=list)
+    #: the consider sd of each force at each step (n_steps, 8), included in the
+    #: outputs' sigmas; None without ``EstimateOptions.consider``
+    consider: np.ndarray | None = None
 
 
 def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOptions, *,
@@ -340,12 +350,58 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
     Checks the channels first (:func:`_check_channels`) and their time bases
     (:func:`estimator.timebase.read_and_audit`, which also reads the data of a log up to
     :data:`READ_BUDGET`); afterwards the consistency of the filter
-    (:func:`estimator.consistency.nis_divergence`, reported, not raised).
+    (:func:`estimator.consistency.nis_divergence`, reported, not raised). With
+    ``options.consider`` the parameter and transducer tolerances are added to the sigmas
+    (:mod:`estimator.consider`; the run's ``consider`` holds their share).
     """
     _check_channels(reader)
     gains = tuple(options.strain_gains or params.strain.as_array())
     times, data = _read_log(reader)
     grid = _grid(reader, times, options.dt)
+    n_consider = len(_consider_items(params, options)) if options.consider else 0
+    total = 1.0 + n_consider * CONSIDER_COST
+
+    def main_progress(done: float, of: float) -> None:
+        if progress:
+            progress(done / of, total)
+
+    filtered, smoothed, dropped, gated_count = _pass(
+        reader, times, data, grid, params, options, gains, None, main_progress)
+    gated = {GROUPS[g].topic: int(c) for g, c in enumerate(gated_count) if c}
+    run = EngineRun(grid, gains, filtered, smoothed, dropped, gated, reader.damage, times,
+                    nis_divergence(filtered, grid))
+    if n_consider:
+        def consider_progress(done: float, of: float) -> None:
+            if progress:
+                progress(1.0 + (total - 1.0) * done / of, total)
+
+        run.consider = _consider_sd(reader, times, data, grid, params, options, gains,
+                                    consider_progress)
+        for out in (*filtered, *smoothed):
+            c = run.consider[out.k0:out.k1]
+            out.sigma[...] = np.sqrt(out.sigma ** 2 + c ** 2)
+    return run
+
+
+#: A sensitivity run's cost against the estimate's, for the progress bar: a causal
+#: filter costs about half the filter and smoother.
+CONSIDER_COST = 0.5
+
+
+def _consider_items(params: ShearerParams, options: EstimateOptions) -> list[ConsiderItem]:
+    return consider_items(params, strain_gains_known=options.strain_gains is not None,
+                          strain_gain_sd=options.strain_gain_sd)
+
+
+def _pass(reader: LogReader, times: TimeAudit, data: dict[str, ChannelData] | None,
+          grid: Grid, params: ShearerParams, options: EstimateOptions,
+          gains: tuple[float, ...],
+          transform: Callable[[dict[str, dict[str, np.ndarray]]], None] | None,
+          progress: ProgressFn | None,
+          ) -> tuple[list[ChunkOutput], list[ChunkOutput], dict[str, int], np.ndarray]:
+    """One run of the engine over the log's chunks: filtered and smoothed outputs (time
+    order), NaN samples dropped per channel, gated updates per channel group.
+    ``transform`` changes each span's samples in place before they are used."""
     steps_per_chunk = max(1, round(options.chunk_s / options.dt))
     n_chunks = math.ceil(grid.n_steps / steps_per_chunk)
     dropped: dict[str, int] = {}
@@ -358,6 +414,8 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
         t_b = int(grid.time_ns(k1)) + MARGIN_NS
         span = (read_span(reader, t_a, t_b, times) if data is None
                 else _slice_span(reader.path, data, t_a, t_b, times))
+        if transform is not None:
+            transform(span)
         prob = build_problem(span, grid, k0, k1, stiction_speed=FRICTION_SPEED)
         if i not in counted:
             counted.add(i)
@@ -381,10 +439,33 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
     with _blas_threads().limit(limits=1):
         _run_chunks(engine, chunk_at, n_chunks, options.smoother, filtered, smoothed,
                     progress)
-    gated = {GROUPS[g].topic: int(c) for g, c in enumerate(engine.gated_count) if c}
-    outs = [f for f in filtered if f is not None]
-    return EngineRun(grid, gains, outs, [s for s in smoothed if s is not None], dropped,
-                     gated, reader.damage, times, nis_divergence(outs, grid))
+    return ([f for f in filtered if f is not None], [s for s in smoothed if s is not None],
+            dropped, engine.gated_count)
+
+
+def _consider_sd(reader: LogReader, times: TimeAudit, data: dict[str, ChannelData] | None,
+                 grid: Grid, params: ShearerParams, options: EstimateOptions,
+                 gains: tuple[float, ...], progress: ProgressFn | None) -> np.ndarray:
+    """The consider sd of each force at each step of ``grid`` (n_steps, 8):
+    :mod:`estimator.consider`'s sensitivity runs, differenced."""
+    items = _consider_items(params, options)
+    opts = dataclasses.replace(options, smoother=False, engine="numba", consider=False)
+
+    def forces(p: ShearerParams,
+               transform: Callable[[dict[str, dict[str, np.ndarray]]], None] | None
+               ) -> np.ndarray:
+        outs = _pass(reader, times, data, grid, p, opts, gains, transform, None)[0]
+        return np.concatenate([o.forces for o in outs])
+
+    base = forces(params, None)
+    var = np.zeros_like(base)
+    for n, item in enumerate(items):
+        moved, transform = perturb(item)
+        var += (forces(moved(params), transform) - base) ** 2
+        if progress:
+            progress(n + 1, len(items))
+    sd: np.ndarray = np.sqrt(var)
+    return sd
 
 
 @functools.cache
@@ -424,6 +505,9 @@ def _metadata(log: Path, params: ShearerParams, options: EstimateOptions, gains,
         "strain_gains": json.dumps({"K_eps_c": gains[0], "K_eps_l": gains[1],
                                     "K_eps_r": gains[2]}),
         "calibration": options.calibration_source,
+        "consider": json.dumps(
+            [{"name": c.name, "sd": c.sd} for c in _consider_items(params, options)]
+            if options.consider else []),
         "damaged": "" if damage is None else str(damage),
     }
 
@@ -433,7 +517,8 @@ UNITS = {**{f: ("N m" if f.startswith("T_") else "N") for f in FORCE_NAMES}}
 
 def _write(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path, mcap_path: Path,
            meta: dict[str, str], overwrite: bool,
-           dropouts: list[TimeSpan] | None = None) -> EstimateResult:
+           dropouts: list[TimeSpan] | None = None,
+           consider: np.ndarray | None = None) -> EstimateResult:
     """Write both outputs, each to a temporary file renamed into place when complete.
 
     A failure (disk full, ...) leaves neither output under its final name, and no
@@ -441,7 +526,7 @@ def _write(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path, mcap_
     """
     try:
         return _write_files(outputs, grid, parquet_path, mcap_path, meta, overwrite,
-                            dropouts or [])
+                            dropouts or [], consider)
     except FormatError:  # already says what went wrong (UnwritableOutputError, ...)
         raise
     except OSError as err:
@@ -452,12 +537,16 @@ def _write(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path, mcap_
 
 def _write_files(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path,
                  mcap_path: Path, meta: dict[str, str], overwrite: bool,
-                 dropouts: list[TimeSpan]) -> EstimateResult:
+                 dropouts: list[TimeSpan], consider: np.ndarray | None) -> EstimateResult:
     fields = [pa.field("log_time_ns", pa.int64(), metadata={"unit": "ns since epoch, UTC"})]
     for f in FORCE_NAMES:
         fields.append(pa.field(f, pa.float64(), metadata={"unit": UNITS[f]}))
     for f in FORCE_NAMES:
         fields.append(pa.field(f"sigma_{f}", pa.float64(), metadata={"unit": UNITS[f]}))
+    if consider is not None:   # the tolerances' share of sigma_<force> (estimator.consider)
+        for f in FORCE_NAMES:
+            fields.append(pa.field(f"sigma_consider_{f}", pa.float64(),
+                                   metadata={"unit": UNITS[f]}))
     fields += [
         pa.field("theta_dl", pa.float64(), metadata={"unit": "rad, wrapped to [0, 2 pi)"}),
         pa.field("theta_dr", pa.float64(), metadata={"unit": "rad, wrapped to [0, 2 pi)"}),
@@ -490,6 +579,9 @@ def _write_files(outputs: Iterator[ChunkOutput], grid: Grid, parquet_path: Path,
                     cols[f] = out.forces[:, j]
                 for j, f in enumerate(FORCE_NAMES):
                     cols[f"sigma_{f}"] = out.sigma[:, j]
+                if consider is not None:
+                    for j, f in enumerate(FORCE_NAMES):
+                        cols[f"sigma_consider_{f}"] = consider[out.k0:out.k1, j]
                 cols["theta_dl"] = np.mod(out.drum_theta[:, 0], 2 * np.pi)
                 cols["theta_dr"] = np.mod(out.drum_theta[:, 1], 2 * np.pi)
                 cols["face_position_m"] = out.face_m

@@ -56,6 +56,10 @@ def estimate(
         help="Output prefix: writes PREFIX.parquet and PREFIX.mcap \\[default: the log's "
         "stem plus .estimate, in the current directory].")] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace existing outputs.")] = False,
+    consider: Annotated[bool, typer.Option(
+        "--consider", help="Add the parameter file's tolerances (masses, geometry, friction, "
+        "transducer gains and zeros) to the sigmas; costs one more causal filter run per "
+        "uncertain constant.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Estimate F_n, F_x, F_y and T_c of both drums from the sensors of LOG."""
@@ -74,7 +78,7 @@ def estimate(
         try:
             options = EstimateOptions(design=design.value, smoother=smoother, dt=step_s,
                                       engine=engine.value, strain_gains=gains,
-                                      calibration_source=source)
+                                      calibration_source=source, consider=consider)
         except ValueError as err:
             fail(str(err), ExitCode.USAGE)
         with progress("estimate", 1.0, quiet=quiet) as bar:

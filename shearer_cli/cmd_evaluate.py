@@ -28,6 +28,9 @@ def evaluate(
         "shearer.truth metadata): the paper's assumption of known gains.")] = False,
     params: Annotated[Path | None, typer.Option(
         "--params", help="Machine parameter file (TOML).", dir_okay=False)] = None,
+    consider: Annotated[bool, typer.Option(
+        "--consider", help="Add the parameter file's tolerances to the sigmas (one more "
+        "causal filter run per uncertain constant).")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON on stdout.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
@@ -36,7 +39,8 @@ def evaluate(
     Steady state: from 20 s after both drums engage (drive torque above half its late
     median) to 2 s before the end, where the haulage speed is within 20 % of its median.
     Under each mean error, its sampling sd (10 s batch means): how far the sensors' noise
-    alone moves it over this span.
+    alone moves it over this span. Under the RMSE, the coverage: the share of steady steps
+    whose error is within two reported sigmas.
     """
     from estimator.evaluate import evaluate_log
     from model.params import load_params
@@ -60,7 +64,8 @@ def evaluate(
 
             gains = read_calibration(calibration).gains
         with progress("evaluate", len(names), quiet=quiet or as_json) as bar:
-            scores = evaluate_log(log, machine, names, strain_gains=gains, progress=bar)
+            scores = evaluate_log(log, machine, names, strain_gains=gains, consider=consider,
+                                  progress=bar)
     if as_json:
         typer.echo(json.dumps({"log": str(log), "scores": [s.as_dict() for s in scores]},
                               indent=2))
@@ -82,3 +87,4 @@ def evaluate(
         row(f"{s.design} {s.variant}", "mean %", s.mean_error_pct, 3)
         row("", "+- sd %", s.mean_error_sd_pct, 3)
         row("", "RMSE %", s.rmse_pct, 2)
+        row("", "in 2sd %", tuple(100 * c for c in s.coverage_2sigma), 1)
