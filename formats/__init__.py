@@ -12,6 +12,9 @@ since the Unix epoch (UTC); ``header.stamp`` carries the same sample time.
 >>> cols = LogReader("shift.mcap").read_columns("/imu/arm_left")  # doctest: +SKIP
 >>> cols["angular_velocity.z"], cols["orientation_covariance"].shape  # doctest: +SKIP
 
+Logs of any encoding: :meth:`LogReader.raw_messages` (payloads as stored, by topic and
+time) and :func:`read_records` (every record in file order, chunks expanded).
+
 Registered message types: :func:`message_types`; their column names:
 :func:`column_names`. Errors: :mod:`formats.errors` (its docstring maps them to the
 CLI's exit codes 3 and 4).
@@ -39,8 +42,9 @@ from formats.columnar import leaves as _leaves
 from formats.columns import Columns
 from formats.damage import DamageReport
 from formats.msgdefs import default_registry as _default_registry
-from formats.reader import ChannelInfo, LogReader
+from formats.reader import ChannelInfo, LogReader, RawMessage
 from formats.recover import recover
+from formats.stream import read_records
 from formats.writer import LogWriter
 
 __all__ = [
@@ -49,8 +53,10 @@ __all__ = [
     "DamageReport",
     "LogReader",
     "LogWriter",
+    "RawMessage",
     "column_names",
     "message_types",
+    "read_records",
     "recover",
 ]
 

@@ -21,7 +21,7 @@ from formats.records import RECORD_PREFIX, Op, RecordError
 if TYPE_CHECKING:
     from formats.index import ChunkRef, LogIndex
 
-__all__ = ["MAX_CHUNK_BYTES", "load_chunk", "walk_records"]
+__all__ = ["MAX_CHUNK_BYTES", "decompress_chunk", "load_chunk", "walk_records"]
 
 #: Largest uncompressed chunk accepted (a guard against garbage sizes).
 MAX_CHUNK_BYTES = 1 << 30
@@ -67,6 +67,19 @@ def load_chunk(f: BinaryIO, chunk: ChunkRef, index: LogIndex) -> bytes:
         hdr = rec.parse_chunk_header(raw, 9, chunk.length)
     except RecordError as err:
         raise CorruptChunkError(f"{where}: {err}") from err
+    return decompress_chunk(raw, hdr, where)
+
+
+def decompress_chunk(raw: bytes | memoryview, hdr: rec.ChunkHeader, where: str) -> bytes:
+    """The records of a Chunk record: decompressed and CRC-checked.
+
+    ``hdr`` is the chunk's header parsed from ``raw`` (its offsets index ``raw``).
+
+    Raises
+    ------
+    CorruptChunkError, UnsupportedLogError
+        As :func:`load_chunk`.
+    """
     compressed = memoryview(raw)[hdr.records_offset : hdr.records_offset + hdr.records_size]
     usize = hdr.uncompressed_size
     if usize > MAX_CHUNK_BYTES:

@@ -34,6 +34,9 @@ class DamageReport:
         survived, otherwise estimated from the chunk's size.
     messages_lost_exact : bool
         False if ``messages_lost`` holds an estimate.
+    messages_duplicated : int
+        Messages of chunks that the file holds twice, byte for byte: read once, and not
+        lost.
     problems : tuple of str
         One line per problem found, with its byte offset.
     """
@@ -45,6 +48,7 @@ class DamageReport:
     chunks_lost: int = 0
     messages_lost: int = 0
     messages_lost_exact: bool = True
+    messages_duplicated: int = 0
     problems: tuple[str, ...] = field(default_factory=tuple)
 
     @property
@@ -61,6 +65,8 @@ class DamageReport:
             f" {self.file_size} bytes unusable, {self.chunks_lost} chunk(s) and"
             f" {approx}{self.messages_lost} message(s) lost"
         )
+        if self.messages_duplicated:
+            head += f", {self.messages_duplicated} repeated message(s) read once"
         return "\n".join([head, *("  " + p for p in self.problems)])
 
 
@@ -75,6 +81,7 @@ class DamageTracker:
         self.chunks_lost = 0
         self.messages_lost = 0
         self.exact = True
+        self.duplicated = 0
         self.problems: list[str] = []
         self._seen: set[tuple[object, ...]] = set()
 
@@ -115,5 +122,6 @@ class DamageTracker:
             chunks_lost=self.chunks_lost,
             messages_lost=self.messages_lost,
             messages_lost_exact=self.exact,
+            messages_duplicated=self.duplicated,
             problems=tuple(self.problems),
         )

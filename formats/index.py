@@ -48,6 +48,19 @@ __all__ = ["ChunkRef", "LogIndex", "build_index", "open_log"]
 
 #: Bytes read to parse a chunk header (fixed fields + a short compression name).
 _CHUNK_HEAD_READ = rec.CHUNK_HEAD.size + 4 + 64 + 8
+#: Records that never belong in a summary section: a summary holding one is not one
+#: (the footer's ``summary_start`` points elsewhere, e.g. into a chunk).
+_NOT_IN_SUMMARY = frozenset(
+    {0, Op.HEADER, Op.FOOTER, Op.MESSAGE, Op.CHUNK, Op.MESSAGE_INDEX, Op.ATTACHMENT,
+     Op.METADATA, Op.DATA_END}
+)
+#: Records checked between the Header and the first record a summary indexes (our
+#: writer puts a few dozen definitions and metadata there; others none).
+_START_RECORDS = 256
+
+
+class _Redefined(Exception):
+    """A schema or channel id defined twice, differently (internal)."""
 
 
 @dataclass(slots=True)
@@ -112,6 +125,7 @@ class LogIndex:
     channels: dict[int, ChannelRecord] = field(default_factory=dict)
     chunks: list[ChunkRef] = field(default_factory=list)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    attachments: list[tuple[int, int]] = field(default_factory=list)
     counts: dict[int, int] = field(default_factory=dict)
     time_range: tuple[int, int] = (0, 0)
     has_summary: bool = False
@@ -180,6 +194,10 @@ class _Builder:
         self.damage = DamageTracker(str(path), size)
         self.index.damage = self.damage
         self.data_start = 8
+        #: Where each log of the file starts (more than one: logs appended to each other).
+        self.log_starts = [0]
+        #: Offsets of the chunks decompressed by :meth:`inspect`.
+        self.inspected: set[int] = set()
 
     # --- problems ----------------------------------------------------------------------
 
@@ -234,56 +252,50 @@ class _Builder:
             return self.index
         footer = self.read_footer()
         if footer is not None:
-            summary_start, _summary_offset_start, crc = footer
-            footer_offset = self.size - rec.FOOTER_RECORD_SIZE - 8
-            if summary_start == 0:
-                self.scan(footer_offset, footer_ok=True)
-            elif not self.read_summary(summary_start, crc):
-                # The data section ends at the summary, if the footer can be believed.
-                ok = self.data_start <= summary_start <= footer_offset
-                self.scan(summary_start if ok else footer_offset, footer_ok=True)
+            summary_start, summary_offset_start, crc = footer
+            if summary_start == 0 or not self.read_summary(
+                summary_start, summary_offset_start, crc
+            ):
+                self.scan(footer_ok=True)
         else:
             if not self.allow_damaged:
                 raise TruncatedLogError(
                     f"{self.index.path}: truncated: the file ({self.size} bytes) does not end"
-                    " with an MCAP footer and magic (cut short, or never finished); open with"
-                    " allow_damaged=True to read the intact part"
+                    " with an MCAP footer and magic (cut short, never finished, or followed"
+                    " by other bytes); open with allow_damaged=True to read the intact part"
                 )
-            self.scan(self.size, footer_ok=False)
-            if not self.damage.truncated:
-                self.truncated(
-                    self.size,
-                    "the summary or footer is cut; every data record is intact and the"
-                    " index was rebuilt by scanning",
-                )
+            self.scan(footer_ok=False)
         self.finish()
         return self.index
 
-    def read_header(self) -> bool:
-        prefix = _read_at(self.f, 8, 9)
+    def read_header(self, at: int = 8) -> bool:
+        """Read the Header record at ``at`` (after a log's magic); sets ``data_start``."""
+        prefix = _read_at(self.f, at, 9)
         if len(prefix) < 9:
-            self.truncated(8, "the file ends inside the Header record", bytes_lost=self.size - 8)
+            self.truncated(at, "the file ends inside the Header record", bytes_lost=self.size - at)
             return False
         op, length = RECORD_PREFIX.unpack(prefix)
         if op != Op.HEADER:
             self.corrupt(
-                8,
+                at,
                 f"expected the Header record (opcode 0x01), found opcode {op:#04x}",
-                bytes_lost=self.size - 8,
+                bytes_lost=self.size - at,
             )
             return False
-        if 17 + length > self.size:
-            self.truncated(8, "the file ends inside the Header record", bytes_lost=self.size - 8)
+        if at + 9 + length > self.size:
+            self.truncated(at, "the file ends inside the Header record", bytes_lost=self.size - at)
             return False
-        content = _read_at(self.f, 17, length)
+        content = _read_at(self.f, at + 9, length)
         try:
             c = rec.Cursor(content, 0, len(content))
-            self.index.profile = c.string()
+            profile = c.string()
             c.string()
         except RecordError as err:
-            self.corrupt(8, f"malformed Header record: {err}", err, bytes_lost=self.size - 8)
+            self.corrupt(at, f"malformed Header record: {err}", err, bytes_lost=self.size - at)
             return False
-        self.data_start = 17 + length
+        if at == 8:
+            self.index.profile = profile
+        self.data_start = at + 9 + length
         return True
 
     def read_footer(self) -> tuple[int, int, int] | None:
@@ -302,26 +314,44 @@ class _Builder:
 
     # --- summary -------------------------------------------------------------------------
 
-    def read_summary(self, summary_start: int, crc: int) -> bool:
-        """Read the summary; False (after recording why) if it cannot be used."""
+    def read_summary(self, summary_start: int, summary_offset_start: int, crc: int) -> bool:
+        """Read the summary; False if the data must be scanned instead.
+
+        The summary is an index of the data: it is used only when it checks out (its
+        CRC, records that belong in a summary, offsets inside the data section, the data
+        section starting with what it indexes) and says everything a reader needs
+        (channels, their schemas, statistics). Otherwise the data is scanned; a summary
+        that fails a check is recorded as damage, one that is merely incomplete is not.
+        """
         footer_offset = self.size - rec.FOOTER_RECORD_SIZE - 8
         if not self.data_start <= summary_start <= footer_offset:
-            self.corrupt(footer_offset, f"footer points to a summary at byte {summary_start}")
+            self.corrupt(
+                footer_offset,
+                f"the footer points to a summary at byte {summary_start}, outside the file;"
+                " the data was scanned",
+            )
             return False
         data = _read_at(self.f, summary_start, footer_offset - summary_start)
         if crc:
             footer_head = _read_at(self.f, footer_offset, 1 + 8 + 8 + 8)
             actual = zlib.crc32(footer_head, zlib.crc32(data))
             if actual != crc:
-                self.corrupt(summary_start, f"summary CRC {actual:#010x} != {crc:#010x}")
+                self.corrupt(
+                    summary_start,
+                    f"summary CRC {actual:#010x} != {crc:#010x}; the data was scanned",
+                )
                 return False
+        offsets_at = summary_offset_start - summary_start if summary_offset_start else len(data)
         schemas: dict[int, SchemaRecord] = {}
         channels: dict[int, ChannelRecord] = {}
         stats: StatisticsRecord | None = None
         chunks: list[ChunkRef] = []
         meta_index: list[tuple[int, int, str]] = []
+        attachments: list[tuple[int, int]] = []
         pos = 0
         try:
+            if not 0 <= offsets_at <= len(data):
+                raise RecordError(f"summary offsets start at byte {summary_offset_start}")
             while pos < len(data):
                 if pos + 9 > len(data):
                     raise RecordError("summary ends inside a record")
@@ -329,6 +359,8 @@ class _Builder:
                 start, end = pos + 9, pos + 9 + length
                 if end > len(data):
                     raise RecordError(f"summary record of {length} bytes overruns the summary")
+                if op in _NOT_IN_SUMMARY or (pos >= offsets_at and op != Op.SUMMARY_OFFSET):
+                    raise RecordError(f"{_op_name(op)} record at byte {summary_start + pos}")
                 if op == Op.SCHEMA:
                     s = rec.parse_schema(data, start, end)
                     schemas[s.id] = s
@@ -352,9 +384,17 @@ class _Builder:
                     )
                 elif op == Op.METADATA_INDEX:
                     meta_index.append(rec.parse_metadata_index(data, start, end))
+                elif op == Op.ATTACHMENT_INDEX:
+                    ai = rec.parse_attachment_index(data, start, end)
+                    attachments.append((ai.offset, ai.length))
                 pos = end
         except RecordError as err:
-            self.corrupt(summary_start + pos, f"malformed summary: {err}", err)
+            self.corrupt(
+                summary_start + pos,
+                f"the footer's summary_start (byte {summary_start}) does not point at a"
+                f" summary section ({err}); the data was scanned",
+                err,
+            )
             return False
         for ch in chunks:
             bad = ch.offset < self.data_start or ch.offset + ch.length > summary_start
@@ -366,50 +406,78 @@ class _Builder:
                 self.corrupt(
                     summary_start,
                     f"chunk index points outside the data section"
-                    f" (chunk at byte {ch.offset}, {ch.length} bytes)",
+                    f" (chunk at byte {ch.offset}, {ch.length} bytes); the data was scanned",
                 )
                 return False
         referenced = set(stats.channel_message_counts) if stats else set()
         for ch in chunks:
             referenced.update(ch.message_index_offsets)
-        missing_channels = referenced - set(channels)
-        if (stats is None and not chunks) or missing_channels:
-            return False  # not damage: summary incomplete; scan instead
-        if stats is not None and stats.message_count and not chunks:
-            return False  # messages outside chunks: scan
+        incomplete = (
+            stats is None  # counts, time range, metadata and attachments unknown
+            or bool(referenced - set(channels))
+            or stats.channel_count > len(channels)
+            or (bool(chunks) and not channels)
+            or any(c.schema_id and c.schema_id not in schemas for c in channels.values())
+            or stats.schema_count > len(schemas)
+            or (stats.message_count > 0 and not chunks)  # messages outside chunks
+            or stats.chunk_count > len(chunks)
+            or stats.metadata_count > len(meta_index)
+            or stats.attachment_count > len(attachments)
+        )
+        if incomplete:
+            return False  # not damage: a summary need not hold everything; scan instead
+        first = min(
+            [ch.offset for ch in chunks]
+            + [o for o, _n, _name in meta_index]
+            + [o for o, _n in attachments],
+            default=summary_start,
+        )
+        if not self.data_start_indexed(first, {ch.offset for ch in chunks}, summary_start):
+            return False
+        assert stats is not None
         idx = self.index
         idx.has_summary = True
         idx.schemas, idx.channels = schemas, channels
         idx.chunks = sorted(chunks, key=lambda c: c.offset)
-        if stats is not None:
-            idx.counts = {k: v for k, v in stats.channel_message_counts.items() if k in channels}
-            if stats.message_count:
-                idx.time_range = (stats.start_ns, stats.end_ns)
-        else:
-            self.count_from_message_indexes(idx.chunks)
+        idx.attachments = sorted(attachments)
+        idx.counts = {k: v for k, v in stats.channel_message_counts.items() if k in channels}
+        if stats.message_count:
+            idx.time_range = (stats.start_ns, stats.end_ns)
         for offset, length, name in meta_index:
             self.read_metadata_at(offset, length, name, summary_start)
         return True
 
-    def count_from_message_indexes(self, chunks: list[ChunkRef]) -> None:
-        for ch in chunks:
-            counts: dict[int, int] = {}
-            for channel_id, offset in ch.message_index_offsets.items():
-                head = _read_at(self.f, offset, 15)
-                try:
-                    if len(head) < 15:
-                        raise RecordError("the file ends inside it")
-                    op, length = RECORD_PREFIX.unpack_from(head, 0)
-                    if op != Op.MESSAGE_INDEX:
-                        raise RecordError(f"opcode {op:#04x} where a message index should be")
-                    got, n = rec.parse_message_index_head(head, 9, 9 + length)
-                except RecordError as err:
-                    self.corrupt(offset, f"malformed message index: {err}", err)
-                    continue
-                if got == channel_id:
-                    counts[channel_id] = n
-            if counts:
-                ch.counts = counts
+    def data_start_indexed(self, first: int, chunk_offsets: set[int], summary_start: int) -> bool:
+        """False (after recording why) if the data section holds messages before ``first``,
+        the first record the summary indexes.
+
+        Such data is not covered by the summary: typically a log that another log was
+        appended to, whose summary indexes only the second. Up to
+        :data:`_START_RECORDS` records are checked (definitions and metadata before the
+        first chunk), which costs a few small reads.
+        """
+        pos = self.data_start
+        for _ in range(_START_RECORDS):
+            if pos >= first:
+                return True
+            prefix = _read_at(self.f, pos, 9)
+            if len(prefix) < 9:
+                return True
+            op, length = RECORD_PREFIX.unpack(prefix)
+            if op == Op.DATA_END and pos + 9 + length == summary_start:
+                return True  # a log without chunks
+            if (op in (Op.CHUNK, Op.MESSAGE) and pos not in chunk_offsets) or op in (
+                Op.DATA_END,
+                Op.FOOTER,
+            ):
+                self.corrupt(
+                    pos,
+                    f"the summary does not index the {_op_name(op)} record at byte {pos}"
+                    f" (it indexes from byte {first}); the data was scanned",
+                )
+                return False
+            pos += 9 + length
+        return True
 
     def read_metadata_at(self, offset: int, length: int, name: str, limit: int) -> None:
         if not self.data_start <= offset or offset + length > limit or length < 9:
@@ -428,20 +496,60 @@ class _Builder:
 
     # --- scanning ------------------------------------------------------------------------
 
-    def scan(self, limit: int, *, footer_ok: bool) -> None:
-        """Walk the data section record by record, from the Header to ``limit``."""
-        limit = min(limit, self.size)
+    def scan(self, *, footer_ok: bool) -> None:
+        """Walk the file record by record: the data section, the summary, the footer; and
+        on through any log appended after the first one's footer."""
         idx = self.index
         idx.has_summary = False
         idx.schemas, idx.channels, idx.chunks, idx.metadata = {}, {}, [], {}
+        idx.attachments = []
         idx.counts, idx.time_range = {}, (0, 0)
-        pos = self.data_start
+        pos: int | None = self.data_start
+        while pos is not None:
+            pos = self.scan_log(pos, footer_ok=footer_ok)
+            if pos is None or pos >= self.size:
+                return
+            log_start = pos
+            if _read_at(self.f, pos, 8) != MAGIC:
+                self.corrupt(
+                    pos,
+                    f"the {self.size - pos} bytes after the log's footer are not MCAP",
+                    bytes_lost=self.size - pos,
+                )
+                return
+            if not self.read_header(pos + 8):
+                return
+            self.log_starts.append(log_start)
+            self.damage.add(
+                f"{self.index.path}: a second log starts at byte {log_start}, after the"
+                " first one's footer (appended, as by a logger restarted); both are read"
+            )
+            pos = self.data_start
+
+    def scan_log(self, pos: int, *, footer_ok: bool) -> int | None:
+        """Scan one log from ``pos`` (after its Header) to the end of its magic.
+
+        Returns the offset after the log's closing magic, or None if the scan stopped at
+        damage (recorded).
+        """
+        size = self.size
+        idx = self.index
+        log_start = self.log_starts[-1]
         last_chunk: ChunkRef | None = None
         inline: ChunkRef | None = None
+        in_summary = False
         f = self.f
 
         def stop(offset: int, what: str, head: bytes = b"") -> None:
-            lost = self.size - offset
+            if in_summary:  # the data is intact: only the index or the footer is lost
+                if not footer_ok:
+                    self.truncated(
+                        offset,
+                        "the summary or footer is cut; every data record is intact and the"
+                        " index was rebuilt by scanning",
+                    )
+                return
+            lost = size - offset
             est, exact = self.estimate_lost(head)
             if footer_ok:
                 self.corrupt(offset, what, bytes_lost=lost, messages_lost=est)
@@ -449,22 +557,32 @@ class _Builder:
                 self.truncated(offset, what, bytes_lost=lost, messages_lost=est, exact=exact)
 
         while True:
-            if pos >= limit:
-                if not footer_ok:
+            if pos >= size:
+                if not in_summary:
                     # Cut exactly between records: nothing of the data is damaged, but
                     # the summary and footer are missing.
                     self.truncated(pos, "the file ends before its Data End record")
-                break
+                else:
+                    stop(pos, "")
+                return None
             prefix = _read_at(f, pos, 9)
-            if len(prefix) < 9 or pos + 9 > limit:
+            if len(prefix) < 9:
                 stop(pos, "the file ends inside a record header")
-                break
+                return None
             op, length = RECORD_PREFIX.unpack(prefix)
             start, end = pos + 9, pos + 9 + length
-            if end > limit:
+            if op == Op.FOOTER and end + 8 <= size:
+                if _read_at(f, end, 8) == MAGIC:
+                    return end + 8
+                stop(pos, "the Footer record is not followed by the magic bytes")
+                return None
+            if end > size:
                 head = _read_at(f, start, min(length, _CHUNK_HEAD_READ)) if op == Op.CHUNK else b""
                 stop(pos, f"{_op_name(op)} record of {length} bytes runs past the end", head)
-                break
+                return None
+            if in_summary:
+                pos = end
+                continue
             if op != Op.MESSAGE:
                 inline = None
             try:
@@ -491,14 +609,15 @@ class _Builder:
                 elif op in (Op.SCHEMA, Op.CHANNEL, Op.METADATA):
                     content = _read_at(f, start, length)
                     if op == Op.SCHEMA:
-                        s = rec.parse_schema(content, 0, length)
-                        idx.schemas[s.id] = s
+                        self.define_schema(rec.parse_schema(content, 0, length), log_start)
                     elif op == Op.CHANNEL:
-                        c = rec.parse_channel(content, 0, length)
-                        idx.channels[c.id] = c
+                        self.define_channel(rec.parse_channel(content, 0, length), log_start)
                     else:
                         name, values = rec.parse_metadata(content, 0, length)
                         idx.metadata[name] = values
+                    last_chunk = None
+                elif op == Op.ATTACHMENT:
+                    idx.attachments.append((pos, end - pos))
                     last_chunk = None
                 elif op == Op.MESSAGE:
                     head = _read_at(f, start, rec.MESSAGE_HEAD.size)
@@ -515,16 +634,45 @@ class _Builder:
                     assert inline.counts is not None
                     inline.counts[channel_id] = inline.counts.get(channel_id, 0) + 1
                     last_chunk = None
-                elif op in (Op.DATA_END, Op.FOOTER):
-                    break
+                elif op == Op.DATA_END:
+                    in_summary = True
+                elif op == Op.FOOTER:
+                    raise RecordError("the Footer record is cut")
                 elif op == Op.HEADER:
                     raise RecordError("a second Header record")
                 else:
                     last_chunk = None
+            except _Redefined as err:
+                if log_start:  # the appended log is not read at all
+                    idx.chunks = [c for c in idx.chunks if c.offset < log_start]
+                    stop(log_start, str(err))
+                else:
+                    stop(pos, str(err))
+                return None
             except RecordError as err:
                 stop(pos, f"malformed {_op_name(op)} record: {err}")
-                break
+                return None
             pos = end
+
+    def define_schema(self, s: SchemaRecord, log_start: int) -> None:
+        """Add a Schema record found in the data (the first definition of an id wins; a
+        different one under the same id is an error)."""
+        known = self.index.schemas.setdefault(s.id, s)
+        if known != s:
+            raise _Redefined(self.redefined("schema", s.id, s.name, log_start))
+
+    def define_channel(self, c: ChannelRecord, log_start: int) -> None:
+        """Add a Channel record found in the data (as :meth:`define_schema`)."""
+        known = self.index.channels.setdefault(c.id, c)
+        if known != c:
+            raise _Redefined(self.redefined("channel", c.id, c.topic, log_start))
+
+    def redefined(self, what: str, id_: int, name: str, log_start: int) -> str:
+        where = f" by the log appended at byte {log_start}" if log_start else ""
+        return (
+            f"{what} {id_} ({name!r}) is defined again{where}, differently; what follows is"
+            " not read"
+        )
 
     def estimate_lost(self, chunk_head: bytes) -> tuple[int, bool]:
         """Messages in a cut chunk (from its header), estimated from intact chunks."""
@@ -551,6 +699,17 @@ class _Builder:
                 known = chunk.counts is not None and set(chunk.counts) <= set(idx.channels)
                 if not known:
                     self.inspect(chunk)
+            # Schemas that only chunks hold (channels defined outside them, or with message
+            # indexes that spared the inspection above).
+            for chunk in idx.chunks:
+                if not any(
+                    c.schema_id and c.schema_id not in idx.schemas for c in idx.channels.values()
+                ):
+                    break
+                if not chunk.inline and chunk.offset not in self.inspected:
+                    self.inspect(chunk)
+        self.drop_repeated_chunks()
+        if not idx.has_summary:
             # Drop chunks known to hold nothing (or lost while inspecting them).
             idx.chunks = [c for c in idx.chunks if c.counts is None or any(c.counts.values())]
             counts: dict[int, int] = {}
@@ -567,8 +726,48 @@ class _Builder:
         for channel_id in idx.channels:
             idx.counts.setdefault(channel_id, 0)
 
+    def drop_repeated_chunks(self) -> None:
+        """Read a chunk that the file holds twice (the same bytes) once, and count it.
+
+        A repeated chunk (a copy gone wrong, a block written twice) would give every one
+        of its messages twice, which looks like a clock set back to whoever reads the
+        channel. Candidates share time range, length and sizes; only byte-identical
+        records are dropped.
+        """
+        idx = self.index
+        groups: dict[tuple[int, int, int, int, str], list[ChunkRef]] = {}
+        for chunk in idx.chunks:
+            if not chunk.inline:
+                key = (chunk.start_ns, chunk.end_ns, chunk.length, chunk.uncompressed_size,
+                       chunk.compression)
+                groups.setdefault(key, []).append(chunk)
+        repeated: set[int] = set()
+        for group in groups.values():
+            if len(group) < 2:
+                continue
+            group.sort(key=lambda c: c.offset)
+            kept: list[tuple[ChunkRef, bytes]] = []
+            for chunk in group:
+                raw = _read_at(self.f, chunk.offset, chunk.length)
+                twin = next((k for k, data in kept if data == raw), None)
+                if twin is None:
+                    kept.append((chunk, raw))
+                    continue
+                repeated.add(chunk.offset)
+                counts = twin.counts if twin.counts is not None else chunk.counts
+                n = sum(counts.values()) if counts else 0
+                self.damage.duplicated += n
+                self.damage.add(
+                    f"{idx.path}: chunk at byte {chunk.offset} repeats the chunk at byte"
+                    f" {twin.offset} byte for byte; its {n} message(s) are read once"
+                )
+        if repeated:
+            idx.chunks = [c for c in idx.chunks if c.offset not in repeated]
+
     def inspect(self, chunk: ChunkRef) -> None:
         """Decompress a chunk to learn its channels (and definitions inside it)."""
+        self.inspected.add(chunk.offset)
+        log_start = max(s for s in self.log_starts if s <= chunk.offset)
         try:
             data = load_chunk(self.f, chunk, self.index)
         except DamagedLogError as err:
@@ -594,12 +793,10 @@ class _Builder:
                     channel_id = int.from_bytes(data[start : start + 2], "little")
                     counts[channel_id] = counts.get(channel_id, 0) + 1
                 elif op == Op.SCHEMA:
-                    s = rec.parse_schema(data, start, end)
-                    self.index.schemas.setdefault(s.id, s)
+                    self.define_schema(rec.parse_schema(data, start, end), log_start)
                 elif op == Op.CHANNEL:
-                    c = rec.parse_channel(data, start, end)
-                    self.index.channels.setdefault(c.id, c)
-        except (CorruptChunkError, RecordError) as err:
+                    self.define_channel(rec.parse_channel(data, start, end), log_start)
+        except (CorruptChunkError, RecordError, _Redefined) as err:
             if not self.allow_damaged:
                 raise CorruptChunkError(f"{where}: {err}") from err
             self.damage.add(

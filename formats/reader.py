@@ -46,10 +46,10 @@ from formats.errors import (
 )
 from formats.index import ChunkRef, LogIndex, build_index, open_log
 from formats.msgdefs import default_registry
-from formats.records import MESSAGE_HEAD, ChannelRecord, Op
+from formats.records import MESSAGE_HEAD, ChannelRecord, Op, SchemaRecord
 from formats.rows import I64_MAX, RowBlock, batches, fill, ordered
 
-__all__ = ["DEFAULT_BATCH_NS", "ChannelInfo", "LogReader"]
+__all__ = ["DEFAULT_BATCH_NS", "ChannelInfo", "LogReader", "RawMessage"]
 
 #: Default time span of the batches of :meth:`LogReader.iter_columns` (60 s).
 DEFAULT_BATCH_NS = 60_000_000_000
@@ -109,6 +109,31 @@ class ChannelInfo(NamedTuple):
     schema_text: str
     message_count: int
     frame_id: str | None
+
+
+class RawMessage(NamedTuple):
+    """A message as stored in the log (see :meth:`LogReader.raw_messages`).
+
+    Attributes
+    ----------
+    topic : str
+        Its channel's topic.
+    channel_id : int
+        Its channel's id (the key of :attr:`LogReader.channel_records`).
+    sequence : int
+        The publisher's sequence number (0 if it wrote none).
+    log_time_ns, publish_time_ns : int
+        Log and publish time [ns].
+    data : bytes
+        The payload, in the channel's message encoding.
+    """
+
+    topic: str
+    channel_id: int
+    sequence: int
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
 
 
 @dataclass
@@ -184,6 +209,21 @@ class LogReader:
     def metadata(self) -> dict[str, dict[str, str]]:
         """Metadata records: name -> ``{key: value}`` (the last record of a name wins)."""
         return {k: dict(v) for k, v in self._index.metadata.items()}
+
+    @property
+    def schema_records(self) -> dict[int, SchemaRecord]:
+        """The Schema records by id, as the log defines them."""
+        return dict(sorted(self._index.schemas.items()))
+
+    @property
+    def channel_records(self) -> dict[int, ChannelRecord]:
+        """The Channel records by id, as the log defines them (several may share a topic)."""
+        return dict(sorted(self._index.channels.items()))
+
+    @property
+    def message_counts(self) -> dict[int, int]:
+        """Channel id -> number of messages (from the statistics, or counted)."""
+        return {cid: self._index.counts.get(cid, 0) for cid in sorted(self._index.channels)}
 
     @property
     def time_range(self) -> tuple[int, int]:
@@ -501,6 +541,29 @@ class LogReader:
         start_ns: int | None,
         end_ns: int | None,
     ) -> Iterator[tuple[str, int, dict[str, Any]]]:
+        for log_time, cid, coff, rec_offset, payload in self._merged(chunks, ids, start_ns, end_ns):
+            try:
+                message = codecs[cid].decode(payload)
+            except MessageDecodeError as err:
+                detail = (
+                    f"{self._path}: {ids[cid]} message at log time {log_time}"
+                    f" (chunk at byte {coff}): {err}"
+                )
+                if not self._allow_damaged:
+                    raise MessageDecodeError(detail) from err
+                self._damage.add(detail, key=("message", coff, rec_offset), messages_lost=1)
+                continue
+            yield ids[cid], log_time, message
+
+    def _merged(
+        self,
+        chunks: list[ChunkRef],
+        ids: dict[int, str],
+        start_ns: int | None,
+        end_ns: int | None,
+    ) -> Iterator[tuple[int, int, int, int, memoryview]]:
+        """``(log_time, channel id, chunk offset, record offset, payload)`` of the wanted
+        messages of ``chunks``, merged into log-time order (file order for equal times)."""
         heap: list[tuple[int, int, int, int]] = []
         lists: list[list[tuple[int, int, int, memoryview]]] = []
         positions: list[int] = []
@@ -534,20 +597,56 @@ class LogReader:
                 else:
                     heapq.heappop(heap)
                     lists[k] = []
-                try:
-                    message = codecs[cid].decode(payload)
-                except MessageDecodeError as err:
-                    detail = (
-                        f"{self._path}: {ids[cid]} message at log time {log_time}"
-                        f" (chunk at byte {coff}): {err}"
-                    )
-                    if not self._allow_damaged:
-                        raise MessageDecodeError(detail) from err
-                    self._damage.add(detail, key=("message", coff, rec_offset), messages_lost=1)
-                    continue
-                yield ids[cid], log_time, message
+                yield log_time, cid, coff, rec_offset, payload
         finally:
             loaded.close()
+
+    def raw_messages(
+        self,
+        topics: str | Iterable[str] | None = None,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[RawMessage]:
+        """Messages as they are stored (not decoded), in log-time order.
+
+        For logs of any message encoding (CDR or not, with or without a schema): the
+        indexed view of the log, by topic and time.
+
+        Parameters
+        ----------
+        topics : str or iterable of str, optional
+            Topics to read (default: all).
+        start_ns, end_ns : int, optional
+            Keep ``start_ns <= log_time_ns < end_ns``.
+
+        Yields
+        ------
+        RawMessage
+            Channel, sequence, log and publish time and the payload bytes.
+
+        Raises
+        ------
+        ChannelNotFoundError
+            If a topic does not exist.
+        CorruptChunkError
+            On damaged data (unless ``allow_damaged``: then skipped and counted).
+        """
+        ids = self._topic_ids(topics)
+        chunks = self._chunks(ids, start_ns, end_ns)
+        return self._raw(chunks, ids, start_ns, end_ns)
+
+    def _raw(
+        self,
+        chunks: list[ChunkRef],
+        ids: dict[int, str],
+        start_ns: int | None,
+        end_ns: int | None,
+    ) -> Iterator[RawMessage]:
+        for log_time, cid, _coff, rec_offset, payload in self._merged(
+            chunks, ids, start_ns, end_ns
+        ):
+            _cid, sequence, _log, publish_time = _unpack_head(payload.obj, rec_offset + 9)
+            yield RawMessage(ids[cid], cid, sequence, log_time, publish_time, bytes(payload))
 
     # --- columns ----------------------------------------------------------------------------
 

@@ -16,13 +16,24 @@ from enum import IntEnum
 
 __all__ = [
     "MAGIC",
+    "AttachmentIndexRecord",
+    "AttachmentRecord",
     "ChannelRecord",
     "ChunkHeader",
     "ChunkIndexRecord",
+    "DataEndRecord",
+    "FooterRecord",
+    "HeaderRecord",
+    "MessageIndexRecord",
+    "MessageRecord",
+    "MetadataIndexRecord",
+    "MetadataRecord",
     "Op",
+    "Record",
     "RecordError",
     "SchemaRecord",
     "StatisticsRecord",
+    "SummaryOffsetRecord",
 ]
 
 #: File magic: ``\\x89MCAP0\\r\\n`` (major version 0).
@@ -375,7 +386,7 @@ def parse_chunk_header(buf: bytes | memoryview, pos: int, end: int) -> ChunkHead
     start_ns, end_ns, usize, crc = c.u64(), c.u64(), c.u64(), c.u32()
     compression = c.string()
     size = c.u64()
-    if c.pos + size != end:
+    if c.pos + size > end:  # bytes after the records are padding (MCAP spec)
         raise RecordError(
             f"chunk declares {size} bytes of records but its record holds {end - c.pos}"
         )
@@ -421,6 +432,199 @@ def parse_message_index_head(buf: bytes | memoryview, pos: int, end: int) -> tup
     c = Cursor(buf, pos, min(end, len(buf)))
     channel_id = c.u16()
     length = c.u32()
-    if length % 16 or c.pos + length != end:
+    if length % 16 or c.pos + length > end:  # bytes after the entries are padding
         raise RecordError(f"message index of {length} bytes does not fit its record")
     return channel_id, length // 16
+
+
+# --- the other records (the streamed reader of :mod:`formats.stream`) -------------------
+
+
+@dataclass(frozen=True, slots=True)
+class HeaderRecord:
+    """A Header record."""
+
+    profile: str
+    library: str
+
+
+@dataclass(frozen=True, slots=True)
+class FooterRecord:
+    """A Footer record."""
+
+    summary_start: int
+    summary_offset_start: int
+    summary_crc: int
+
+
+@dataclass(frozen=True, slots=True)
+class MessageRecord:
+    """A Message record."""
+
+    channel_id: int
+    sequence: int
+    log_time: int
+    publish_time: int
+    data: bytes
+
+
+@dataclass(frozen=True, slots=True)
+class MessageIndexRecord:
+    """A Message Index record: ``(log_time, offset)`` pairs of one channel in a chunk."""
+
+    channel_id: int
+    entries: tuple[tuple[int, int], ...]
+
+
+@dataclass(frozen=True, slots=True)
+class AttachmentRecord:
+    """An Attachment record (``crc`` 0: not computed)."""
+
+    log_time: int
+    create_time: int
+    name: str
+    media_type: str
+    data: bytes
+    crc: int
+
+
+@dataclass(frozen=True, slots=True)
+class AttachmentIndexRecord:
+    """An Attachment Index record."""
+
+    offset: int
+    length: int
+    log_time: int
+    create_time: int
+    data_size: int
+    name: str
+    media_type: str
+
+
+@dataclass(frozen=True, slots=True)
+class MetadataRecord:
+    """A Metadata record."""
+
+    name: str
+    metadata: dict[str, str]
+
+
+@dataclass(frozen=True, slots=True)
+class MetadataIndexRecord:
+    """A Metadata Index record."""
+
+    offset: int
+    length: int
+    name: str
+
+
+@dataclass(frozen=True, slots=True)
+class SummaryOffsetRecord:
+    """A Summary Offset record."""
+
+    group_opcode: int
+    group_start: int
+    group_length: int
+
+
+@dataclass(frozen=True, slots=True)
+class DataEndRecord:
+    """A Data End record (``data_section_crc`` 0: not computed)."""
+
+    data_section_crc: int
+
+
+Record = (
+    HeaderRecord
+    | FooterRecord
+    | SchemaRecord
+    | ChannelRecord
+    | MessageRecord
+    | MessageIndexRecord
+    | ChunkIndexRecord
+    | AttachmentRecord
+    | AttachmentIndexRecord
+    | StatisticsRecord
+    | MetadataRecord
+    | MetadataIndexRecord
+    | SummaryOffsetRecord
+    | DataEndRecord
+)
+
+
+def parse_header(buf: bytes | memoryview, pos: int, end: int) -> HeaderRecord:
+    """Parse a Header record's content."""
+    c = Cursor(buf, pos, end)
+    return HeaderRecord(c.string(), c.string())
+
+
+def parse_footer(buf: bytes | memoryview, pos: int, end: int) -> FooterRecord:
+    """Parse a Footer record's content."""
+    c = Cursor(buf, pos, end)
+    return FooterRecord(c.u64(), c.u64(), c.u32())
+
+
+def parse_message(buf: bytes | memoryview, pos: int, end: int) -> MessageRecord:
+    """Parse a Message record's content (the data runs to the record's end)."""
+    c = Cursor(buf, pos, end)
+    channel_id, sequence, log_time, publish_time = c.u16(), c.u32(), c.u64(), c.u64()
+    return MessageRecord(channel_id, sequence, log_time, publish_time, c.raw(end - c.pos))
+
+
+def parse_message_index(buf: bytes | memoryview, pos: int, end: int) -> MessageIndexRecord:
+    """Parse a Message Index record's content."""
+    c = Cursor(buf, pos, end)
+    channel_id = c.u16()
+    length = c.u32()
+    if length % 16:
+        raise RecordError(f"message index of {length} bytes is not a whole number of entries")
+    sub = Cursor(buf, c._take(length), c.pos)
+    entries = []
+    while sub.pos < sub.end:
+        t = sub.u64()
+        entries.append((t, sub.u64()))
+    return MessageIndexRecord(channel_id, tuple(entries))
+
+
+def parse_attachment(buf: bytes | memoryview, pos: int, end: int) -> AttachmentRecord:
+    """Parse an Attachment record's content (its CRC is checked by the caller)."""
+    c = Cursor(buf, pos, end)
+    log_time, create_time = c.u64(), c.u64()
+    name, media_type = c.string(), c.string()
+    data = c.raw(c.u64())
+    return AttachmentRecord(log_time, create_time, name, media_type, data, c.u32())
+
+
+def parse_attachment_index(
+    buf: bytes | memoryview, pos: int, end: int
+) -> AttachmentIndexRecord:
+    """Parse an Attachment Index record's content."""
+    c = Cursor(buf, pos, end)
+    offset, length, log_time, create_time, data_size = c.u64(), c.u64(), c.u64(), c.u64(), c.u64()
+    return AttachmentIndexRecord(
+        offset, length, log_time, create_time, data_size, c.string(), c.string()
+    )
+
+
+def parse_summary_offset(buf: bytes | memoryview, pos: int, end: int) -> SummaryOffsetRecord:
+    """Parse a Summary Offset record's content."""
+    c = Cursor(buf, pos, end)
+    return SummaryOffsetRecord(c.u8(), c.u64(), c.u64())
+
+
+def parse_data_end(buf: bytes | memoryview, pos: int, end: int) -> DataEndRecord:
+    """Parse a Data End record's content."""
+    return DataEndRecord(Cursor(buf, pos, end).u32())
+
+
+def attachment_index_record(entry: AttachmentIndexRecord) -> bytes:
+    """An Attachment Index record."""
+    content = struct.pack(
+        "<QQQQQ",
+        entry.offset,
+        entry.length,
+        entry.log_time,
+        entry.create_time,
+        entry.data_size,
+    ) + _str(entry.name) + _str(entry.media_type)
+    return record(Op.ATTACHMENT_INDEX, content)
