@@ -115,6 +115,7 @@ class McapSink:
         self._open: dict[int, _OpenChunk] = {}
         self._chunk_indexes: list[ChunkIndexRecord] = []
         self._metadata_indexes: list[tuple[int, int, str]] = []
+        self._attachment_indexes: list[rec.AttachmentIndexRecord] = []
         # One thread writes (in submission order); two compress chunks in parallel.
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-writer")
         self._compressors = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mcap-zstd")
@@ -222,8 +223,35 @@ class McapSink:
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Write a Metadata record."""
+        self.add_metadata_record(rec.metadata_record(name, data), name)
+
+    def add_metadata_record(self, record: bytes, name: str) -> None:
+        """Write a whole Metadata record as given (a copy, byte for byte), indexed."""
         self._stats.metadata_count += 1
-        self._submit(self._write_metadata, rec.metadata_record(name, data), name)
+        self._submit(self._write_metadata, record, name)
+
+    def add_attachment_record(self, record: bytes, entry: rec.AttachmentRecord) -> None:
+        """Write a whole Attachment record as given (a copy, byte for byte), indexed.
+
+        ``entry`` holds its parsed fields (for the Attachment Index record).
+        """
+        self._stats.attachment_count += 1
+        self._submit(self._write_attachment, record, entry)
+
+    def _write_attachment(self, data: bytes, entry: rec.AttachmentRecord) -> None:
+        offset = self._pos
+        self._write(data)
+        self._attachment_indexes.append(
+            rec.AttachmentIndexRecord(
+                offset,
+                len(data),
+                entry.log_time,
+                entry.create_time,
+                len(entry.data),
+                entry.name,
+                entry.media_type,
+            )
+        )
 
     def _chunk(self, channel_id: int) -> _OpenChunk:
         chunk = self._open.get(channel_id)
@@ -379,6 +407,10 @@ class McapSink:
         group(Op.CHANNEL, self._channels)
         group(Op.STATISTICS, [rec.statistics_record(self._stats)])
         group(Op.CHUNK_INDEX, [rec.chunk_index_record(c) for c in self._chunk_indexes])
+        group(
+            Op.ATTACHMENT_INDEX,
+            [rec.attachment_index_record(a) for a in self._attachment_indexes],
+        )
         group(
             Op.METADATA_INDEX,
             [rec.metadata_index_record(o, n, name) for o, n, name in self._metadata_indexes],

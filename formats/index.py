@@ -59,6 +59,10 @@ _NOT_IN_SUMMARY = frozenset(
 _START_RECORDS = 256
 
 
+#: What a reader does with a summary it cannot use (said when it reads on).
+_SCANNED = "; the index was rebuilt by scanning the data"
+
+
 class _Redefined(Exception):
     """A schema or channel id defined twice, differently (internal)."""
 
@@ -126,6 +130,7 @@ class LogIndex:
     chunks: list[ChunkRef] = field(default_factory=list)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: list[tuple[int, int]] = field(default_factory=list)
+    metadata_records: list[tuple[int, int, str]] = field(default_factory=list)
     counts: dict[int, int] = field(default_factory=dict)
     time_range: tuple[int, int] = (0, 0)
     has_summary: bool = False
@@ -225,11 +230,13 @@ class _Builder:
         bytes_lost: int = 0,
         messages_lost: int = 0,
         exact: bool = True,
+        then: str = "",
     ) -> None:
+        """Record damage (``then``: what the reader does about it, when it reads on)."""
         msg = f"{self.index.path}: corrupt at byte {offset}: {what}"
         if not self.allow_damaged:
             raise CorruptLogError(msg + "; open with allow_damaged=True to read the rest") from err
-        self.damage.add(msg, bytes_lost=bytes_lost, messages_lost=messages_lost, exact=exact)
+        self.damage.add(msg + then, bytes_lost=bytes_lost, messages_lost=messages_lost, exact=exact)
 
     # --- entry point ---------------------------------------------------------------------
 
@@ -327,8 +334,8 @@ class _Builder:
         if not self.data_start <= summary_start <= footer_offset:
             self.corrupt(
                 footer_offset,
-                f"the footer points to a summary at byte {summary_start}, outside the file;"
-                " the data was scanned",
+                f"the footer points to a summary at byte {summary_start}, outside the file",
+                then=_SCANNED,
             )
             return False
         data = _read_at(self.f, summary_start, footer_offset - summary_start)
@@ -338,7 +345,8 @@ class _Builder:
             if actual != crc:
                 self.corrupt(
                     summary_start,
-                    f"summary CRC {actual:#010x} != {crc:#010x}; the data was scanned",
+                    f"summary CRC {actual:#010x} != {crc:#010x}",
+                    then=_SCANNED,
                 )
                 return False
         offsets_at = summary_offset_start - summary_start if summary_offset_start else len(data)
@@ -392,8 +400,9 @@ class _Builder:
             self.corrupt(
                 summary_start + pos,
                 f"the footer's summary_start (byte {summary_start}) does not point at a"
-                f" summary section ({err}); the data was scanned",
+                f" summary section ({err})",
                 err,
+                then=_SCANNED,
             )
             return False
         for ch in chunks:
@@ -406,7 +415,8 @@ class _Builder:
                 self.corrupt(
                     summary_start,
                     f"chunk index points outside the data section"
-                    f" (chunk at byte {ch.offset}, {ch.length} bytes); the data was scanned",
+                    f" (chunk at byte {ch.offset}, {ch.length} bytes)",
+                    then=_SCANNED,
                 )
                 return False
         referenced = set(stats.channel_message_counts) if stats else set()
@@ -443,7 +453,7 @@ class _Builder:
         idx.counts = {k: v for k, v in stats.channel_message_counts.items() if k in channels}
         if stats.message_count:
             idx.time_range = (stats.start_ns, stats.end_ns)
-        for offset, length, name in meta_index:
+        for offset, length, name in sorted(meta_index):
             self.read_metadata_at(offset, length, name, summary_start)
         return True
 
@@ -473,7 +483,8 @@ class _Builder:
                 self.corrupt(
                     pos,
                     f"the summary does not index the {_op_name(op)} record at byte {pos}"
-                    f" (it indexes from byte {first}); the data was scanned",
+                    f" (it indexes from byte {first})",
+                    then=_SCANNED,
                 )
                 return False
             pos += 9 + length
@@ -493,6 +504,7 @@ class _Builder:
             self.corrupt(offset, f"malformed metadata {name!r}: {err}", err)
             return
         self.index.metadata[got_name] = values
+        self.index.metadata_records.append((offset, length, got_name))
 
     # --- scanning ------------------------------------------------------------------------
 
@@ -502,7 +514,7 @@ class _Builder:
         idx = self.index
         idx.has_summary = False
         idx.schemas, idx.channels, idx.chunks, idx.metadata = {}, {}, [], {}
-        idx.attachments = []
+        idx.attachments, idx.metadata_records = [], []
         idx.counts, idx.time_range = {}, (0, 0)
         pos: int | None = self.data_start
         while pos is not None:
@@ -615,6 +627,7 @@ class _Builder:
                     else:
                         name, values = rec.parse_metadata(content, 0, length)
                         idx.metadata[name] = values
+                        idx.metadata_records.append((pos, end - pos, name))
                     last_chunk = None
                 elif op == Op.ATTACHMENT:
                     idx.attachments.append((pos, end - pos))

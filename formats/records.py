@@ -10,6 +10,7 @@ a :class:`~formats.errors.FormatError` that names the file and the offset.
 from __future__ import annotations
 
 import struct
+import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -593,6 +594,19 @@ def parse_attachment(buf: bytes | memoryview, pos: int, end: int) -> AttachmentR
     name, media_type = c.string(), c.string()
     data = c.raw(c.u64())
     return AttachmentRecord(log_time, create_time, name, media_type, data, c.u32())
+
+
+def attachment_crc_ok(buf: bytes | memoryview, pos: int, end: int) -> bool:
+    """True if an Attachment record's content passes its CRC (or carries none)."""
+    c = Cursor(buf, pos, end)
+    c.u64()
+    c.u64()
+    c.string()
+    c.string()
+    c.raw(c.u64())
+    covered = c.pos
+    crc = c.u32()
+    return crc == 0 or zlib.crc32(memoryview(buf)[pos:covered]) == crc
 
 
 def parse_attachment_index(

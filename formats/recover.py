@@ -2,15 +2,18 @@
 
 In the spirit of ``mcap recover``: the source is read with ``allow_damaged=True``
 (scanning it when its summary is missing or unusable); every intact chunk's messages,
-every schema, channel and metadata record is written to a new, complete MCAP file with
-chunk and message indexes, statistics and summary. Payloads are copied byte for byte
-(nothing is decoded), so the copy holds exactly the intact messages. The source is
-never modified.
+every schema, channel, metadata and attachment record is written to a new, complete
+MCAP file with chunk, message, metadata and attachment indexes, statistics and summary.
+Payloads are copied byte for byte (nothing is decoded), metadata and attachment records
+whole, so the copy holds exactly the intact messages and records. A channel whose
+schema the log does not hold is left out (its messages counted as lost): a copy never
+refers to a missing schema. The source is never modified.
 """
 
 from __future__ import annotations
 
 import os
+import struct
 
 import numpy as np
 
@@ -21,7 +24,14 @@ from formats.container import McapSink
 from formats.damage import DamageReport
 from formats.errors import CorruptChunkError, UnwritableOutputError, WriterUsageError
 from formats.reader import LogReader
-from formats.records import MESSAGE_HEAD, Op
+from formats.records import (
+    MESSAGE_HEAD,
+    RECORD_PREFIX,
+    Op,
+    RecordError,
+    attachment_crc_ok,
+    parse_attachment,
+)
 from formats.writer import LIBRARY
 
 __all__ = ["recover"]
@@ -105,15 +115,33 @@ def recover(
 
 def _copy(reader: LogReader, sink: McapSink) -> None:
     index = reader._index
+    damage = reader._damage
+    channels = {}
+    for channel in sorted(index.channels.values(), key=lambda c: c.id):
+        if channel.schema_id and channel.schema_id not in index.schemas:
+            n = index.counts.get(channel.id, 0)
+            damage.add(
+                f"{index.path}: channel {channel.id} ({channel.topic!r}) refers to schema"
+                f" {channel.schema_id}, which the log does not hold; its {n} message(s) are"
+                " not copied",
+                messages_lost=n,
+            )
+            continue
+        channels[channel.id] = channel
     for schema in sorted(index.schemas.values(), key=lambda s: s.id):
         sink.add_schema(schema.id, schema.name, schema.encoding, schema.data)
-    for channel in sorted(index.channels.values(), key=lambda c: c.id):
+    for channel in channels.values():
         sink.add_channel(
             channel.id, channel.schema_id, channel.topic, channel.message_encoding, channel.metadata
         )
-    for name, values in index.metadata.items():
-        sink.add_metadata(name, values)
-    known = set(index.channels)
+    with index.path.open("rb") as f:
+        for offset, length, name in index.metadata_records:
+            f.seek(offset)
+            sink.add_metadata_record(f.read(length), name)
+        for offset, length in index.attachments:
+            f.seek(offset)
+            _copy_attachment(reader, sink, f.read(length), offset)
+    known = set(channels)
     chunks = sorted(index.chunks, key=lambda c: c.offset)
     for chunk, data in reader._loaded(chunks):
         if data is None:
@@ -144,3 +172,21 @@ def _copy(reader: LogReader, sink: McapSink) -> None:
             sink.add_message(
                 channel_id, log_time, publish_time, seq, data[start + MESSAGE_HEAD.size : end]
             )
+
+
+def _copy_attachment(reader: LogReader, sink: McapSink, raw: bytes, offset: int) -> None:
+    """Copy an Attachment record byte for byte if it is whole and passes its CRC."""
+    try:
+        op, length = RECORD_PREFIX.unpack_from(raw, 0)
+        if op != Op.ATTACHMENT or 9 + length != len(raw):
+            raise RecordError(f"no Attachment record of {len(raw)} bytes there")
+        entry = parse_attachment(raw, 9, len(raw))
+        if not attachment_crc_ok(raw, 9, len(raw)):
+            raise RecordError(f"attachment {entry.name!r} fails its CRC")
+    except (RecordError, struct.error) as err:
+        reader._damage.add(
+            f"{reader.path}: corrupt at byte {offset}: {err}; the attachment is not copied",
+            bytes_lost=len(raw),
+        )
+        return
+    sink.add_attachment_record(raw, entry)

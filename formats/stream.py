@@ -184,25 +184,13 @@ class _Stream:
         if (
             self.validate
             and isinstance(record, rec.AttachmentRecord)
-            and record.crc
-            and zlib.crc32(content[: self._attachment_covered(content)]) != record.crc
+            and not rec.attachment_crc_ok(content, 0, len(content))
         ):
             raise CorruptLogError(
                 f"{self.where}: corrupt at byte {offset}: attachment {record.name!r}"
                 " fails its CRC"
             )
         return record
-
-    @staticmethod
-    def _attachment_covered(content: bytes | memoryview) -> int:
-        """Bytes of an Attachment's content that its CRC covers (the fields before it)."""
-        c = rec.Cursor(content, 0, len(content))
-        c.u64()
-        c.u64()
-        c.string()
-        c.string()
-        c.raw(c.u64())
-        return c.pos
 
     def chunk(self, content: bytes, offset: int) -> Iterator[Record]:
         where = f"{self.where}: chunk at byte {offset}"

@@ -227,6 +227,6 @@ def test_recovered_copy(path: Path, tmp_path: Path) -> None:
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == len(expected_messages)
     # Every channel of the source is in the copy's summary, and its schema with it.
-    assert sorted(summary.channels) == sorted(int(c["id"]) for c in _of(want, "Channel"))
+    assert sorted(summary.channels) == [int(c["id"]) for c in _unique(_of(want, "Channel"))]
     for channel in summary.channels.values():
         assert channel.schema_id == 0 or channel.schema_id in summary.schemas
