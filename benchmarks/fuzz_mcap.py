@@ -4,10 +4,11 @@ Each input is written to a file and read with ``allow_damaged=False`` and ``True
 open, channels, metadata, every message (generic), every topic as columns (fast and
 generic path, which must agree bit for bit), in batches, ``verify()``, and -- when
 damaged reading is allowed -- ``recover()`` into a second file that must then open
-strictly. The seeds are small valid logs: ours (zstd, and uncompressed), and logs
-written by the ``mcap`` package without CRCs (so that mutations inside chunks reach
-the record parser and the CDR decoders instead of stopping at the CRC check), with and
-without chunks.
+strictly; and every record streamed (``read_records``). The seeds are small valid
+logs: ours (zstd, and uncompressed), and logs written by the ``mcap`` package without
+CRCs (so that mutations inside chunks reach the record parser and the CDR decoders
+instead of stopping at the CRC check), with and without chunks, and two of them back to
+back (a log appended to another).
 
 Uses atheris (coverage-guided libFuzzer) when it is installed, otherwise random
 mutations of the seeds driven by Hypothesis. Run from the repository root::
@@ -39,11 +40,11 @@ except ImportError:  # pragma: no cover - depends on the machine
 if atheris is not None:
     with atheris.instrument_imports(include=["formats"]):
         import formats
-        from formats import LogReader, LogWriter, recover
+        from formats import LogReader, LogWriter, read_records, recover
         from formats.errors import FormatError
 else:
     import formats
-    from formats import LogReader, LogWriter, recover
+    from formats import LogReader, LogWriter, read_records, recover
     from formats.errors import FormatError
 
 import numpy as np
@@ -74,6 +75,7 @@ def make_seeds() -> list[bytes]:
                 w.write(ev, T0_NS + i * 1700, {"kind": "x" * i, "detail": "{}"})
         seeds.append(path.read_bytes())
     seeds.extend(_mcap_seeds())
+    seeds.append(seeds[0] + seeds[2])  # a log appended to another (a restarted logger)
     return seeds
 
 
@@ -112,6 +114,8 @@ def exercise(path: Path, allow_damaged: bool) -> None:
     _ = (r.channels, r.metadata, r.time_range, r.damage, r.profile)
     for _topic, _t, _msg in r.messages():
         pass
+    for _raw in r.raw_messages():
+        pass
     for topic in r.channels:
         try:
             fast = r.read_columns(topic)
@@ -140,6 +144,9 @@ def one_input(data: bytes) -> None:
     for allow in (False, True):
         with contextlib.suppress(FormatError):
             exercise(path, allow)
+    with contextlib.suppress(FormatError):
+        for _record in read_records(path):
+            pass
 
 
 def run_random(seconds: float, seeds: list[bytes], seed: int) -> int:

@@ -57,13 +57,15 @@ _NOT_IN_SUMMARY = frozenset(
 #: Records checked between the Header and the first record a summary indexes (our
 #: writer puts a few dozen definitions and metadata there; others none).
 _START_RECORDS = 256
+#: Bytes read to check them (a few definitions; larger records end the check).
+_START_BYTES = 1 << 16
 
 
 #: What a reader does with a summary it cannot use (said when it reads on).
 _SCANNED = "; the index was rebuilt by scanning the data"
 
 
-class _Redefined(Exception):
+class _RedefinedError(Exception):
     """A schema or channel id defined twice, differently (internal)."""
 
 
@@ -464,16 +466,14 @@ class _Builder:
         Such data is not covered by the summary: typically a log that another log was
         appended to, whose summary indexes only the second. Up to
         :data:`_START_RECORDS` records are checked (definitions and metadata before the
-        first chunk), which costs a few small reads.
+        first chunk), read at once.
         """
         pos = self.data_start
+        block = _read_at(self.f, pos, min(first - pos + 9, _START_BYTES))
         for _ in range(_START_RECORDS):
-            if pos >= first:
+            if pos >= first or pos - self.data_start + 9 > len(block):
                 return True
-            prefix = _read_at(self.f, pos, 9)
-            if len(prefix) < 9:
-                return True
-            op, length = RECORD_PREFIX.unpack(prefix)
+            op, length = RECORD_PREFIX.unpack_from(block, pos - self.data_start)
             if op == Op.DATA_END and pos + 9 + length == summary_start:
                 return True  # a log without chunks
             if (op in (Op.CHUNK, Op.MESSAGE) and pos not in chunk_offsets) or op in (
@@ -582,7 +582,7 @@ class _Builder:
                 stop(pos, "the file ends inside a record header")
                 return None
             op, length = RECORD_PREFIX.unpack(prefix)
-            start, end = pos + 9, pos + 9 + length
+            start, end = pos + 9, pos + 9 + int(length)
             if op == Op.FOOTER and end + 8 <= size:
                 if _read_at(f, end, 8) == MAGIC:
                     return end + 8
@@ -655,7 +655,7 @@ class _Builder:
                     raise RecordError("a second Header record")
                 else:
                     last_chunk = None
-            except _Redefined as err:
+            except _RedefinedError as err:
                 if log_start:  # the appended log is not read at all
                     idx.chunks = [c for c in idx.chunks if c.offset < log_start]
                     stop(log_start, str(err))
@@ -672,13 +672,13 @@ class _Builder:
         different one under the same id is an error)."""
         known = self.index.schemas.setdefault(s.id, s)
         if known != s:
-            raise _Redefined(self.redefined("schema", s.id, s.name, log_start))
+            raise _RedefinedError(self.redefined("schema", s.id, s.name, log_start))
 
     def define_channel(self, c: ChannelRecord, log_start: int) -> None:
         """Add a Channel record found in the data (as :meth:`define_schema`)."""
         known = self.index.channels.setdefault(c.id, c)
         if known != c:
-            raise _Redefined(self.redefined("channel", c.id, c.topic, log_start))
+            raise _RedefinedError(self.redefined("channel", c.id, c.topic, log_start))
 
     def redefined(self, what: str, id_: int, name: str, log_start: int) -> str:
         where = f" by the log appended at byte {log_start}" if log_start else ""
@@ -809,7 +809,7 @@ class _Builder:
                     self.define_schema(rec.parse_schema(data, start, end), log_start)
                 elif op == Op.CHANNEL:
                     self.define_channel(rec.parse_channel(data, start, end), log_start)
-        except (CorruptChunkError, RecordError, _Redefined) as err:
+        except (CorruptChunkError, RecordError, _RedefinedError) as err:
             if not self.allow_damaged:
                 raise CorruptChunkError(f"{where}: {err}") from err
             self.damage.add(

@@ -95,7 +95,7 @@ class _Stream:
         self.crc = 0  # running CRC of the data section or of the summary
 
     def read(self, n: int, what: str) -> bytes:
-        data = self.f.read(n)
+        data = self.f.read(min(n, self.size - self.pos))  # a length may be any uint64
         if len(data) != n:
             raise TruncatedLogError(
                 f"{self.where}: truncated at byte {self.pos + len(data)} of {self.size}:"

@@ -79,7 +79,7 @@ def _message(channel_id: int, sequence: int, log_time: int, publish_time: int,
                    publish_time=publish_time, data=data)
 
 
-def _record(r: rec.Record) -> tuple[str, Fields]:  # noqa: PLR0911 (one return per type)
+def _record(r: rec.Record) -> tuple[str, Fields]:
     """``(type, fields)`` of a streamed record, named as the suite names them."""
     if isinstance(r, rec.HeaderRecord):
         return "Header", _fields(profile=r.profile, library=r.library)
@@ -131,7 +131,7 @@ def _record(r: rec.Record) -> tuple[str, Fields]:  # noqa: PLR0911 (one return p
 
 def _expected(path: Path) -> list[tuple[str, Fields]]:
     data = json.loads(path.with_suffix(".json").read_text())
-    return [(r["type"], {k: v for k, v in r["fields"]}) for r in data["records"]]
+    return [(r["type"], dict(r["fields"])) for r in data["records"]]
 
 
 def _of(records: list[tuple[str, Fields]], kind: str) -> list[Fields]:

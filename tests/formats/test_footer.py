@@ -31,8 +31,8 @@ def _all(r: LogReader) -> list[tuple[str, int, bytes]]:
 
 
 def _footer(data: bytes) -> tuple[int, int, int]:
-    summary_start, offsets_start, crc = rec.FOOTER.unpack_from(data, len(data) - _FOOTER_FROM_END + 9)
-    return summary_start, offsets_start, crc
+    fields: tuple[int, int, int] = rec.FOOTER.unpack_from(data, len(data) - _FOOTER_FROM_END + 9)
+    return fields
 
 
 def _chunks(path: Path) -> list[tuple[int, int, int]]:
@@ -241,8 +241,9 @@ def test_recover_copies_attachments_byte_for_byte(tmp_path: Path) -> None:
     path = _foreign(tmp_path / "foreign.mcap")
     out = tmp_path / "copy.mcap"
     recover(path, out)
-    want = [r for r in read_records(path) if isinstance(r, rec.AttachmentRecord | rec.MetadataRecord)]
-    got = [r for r in read_records(out) if isinstance(r, rec.AttachmentRecord | rec.MetadataRecord)]
+    kinds = rec.AttachmentRecord | rec.MetadataRecord
+    want = [r for r in read_records(path) if isinstance(r, kinds)]
+    got = [r for r in read_records(out) if isinstance(r, kinds)]
     assert got == want
 
 
