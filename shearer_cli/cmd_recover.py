@@ -1,8 +1,8 @@
 """`shearer recover`: write a repaired copy of what is intact in a damaged log.
 
-In the spirit of ``mcap recover``: every intact chunk's messages, every schema, channel
-and metadata record go into a new, complete MCAP (indexes, statistics, summary), byte
-for byte. The source is never modified.
+In the spirit of ``mcap recover``: every intact chunk's messages, every schema, channel,
+metadata and attachment record go into a new, complete MCAP (indexes, statistics,
+summary), byte for byte. The source is never modified.
 """
 
 from __future__ import annotations
