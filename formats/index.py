@@ -16,9 +16,9 @@ from __future__ import annotations
 import os
 import stat
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, TypeVar
 
 from formats import records as rec
 from formats.chunks import MAX_CHUNK_BYTES, load_chunk, walk_records
@@ -46,6 +46,8 @@ from formats.records import (
 
 __all__ = ["ChunkRef", "LogIndex", "build_index", "open_log"]
 
+_R = TypeVar("_R", SchemaRecord, ChannelRecord)
+
 #: Bytes read to parse a chunk header (fixed fields + a short compression name).
 _CHUNK_HEAD_READ = rec.CHUNK_HEAD.size + 4 + 64 + 8
 #: Records that never belong in a summary section: a summary holding one is not one
@@ -67,6 +69,19 @@ _SCANNED = "; the index was rebuilt by scanning the data"
 
 class _RedefinedError(Exception):
     """A schema or channel id defined twice, differently (internal)."""
+
+
+@dataclass
+class _Log:
+    """One log of a file, and how its ids map to the index's (internal).
+
+    Logs appended to each other may number the same channel differently, or give one id
+    to two channels: each log's ids are mapped to the index's, equal where they can be.
+    """
+
+    start: int
+    channels: dict[int, int] = field(default_factory=dict)
+    schemas: dict[int, int] = field(default_factory=dict)
 
 
 @dataclass(slots=True)
@@ -91,6 +106,12 @@ class ChunkRef:
         Channel id -> number of messages, where known.
     inline : bool
         True for Message records outside chunks (unchunked files).
+    log : int
+        Which log of the file holds it (0; more in a file of logs appended to each other).
+    id_map : dict of int to int or None
+        Channel id in the chunk's records -> channel id of the index, where they differ
+        (a log appended to another that numbers its channels otherwise); None if equal.
+        ``counts`` and ``message_index_offsets`` are keyed by the index's ids.
     """
 
     offset: int
@@ -102,6 +123,14 @@ class ChunkRef:
     message_index_offsets: dict[int, int] = field(default_factory=dict)
     counts: dict[int, int] | None = None
     inline: bool = False
+    log: int = 0
+    id_map: dict[int, int] | None = None
+
+    def local_id(self, channel_id: int) -> int:
+        """The id that the chunk's records use for the index's channel ``channel_id``."""
+        if self.id_map is None:
+            return channel_id
+        return next((k for k, v in self.id_map.items() if v == channel_id), -1)
 
     def may_hold(self, channel_ids: set[int] | None) -> bool:
         """False only if this chunk is known to hold none of ``channel_ids``."""
@@ -201,8 +230,8 @@ class _Builder:
         self.damage = DamageTracker(str(path), size)
         self.index.damage = self.damage
         self.data_start = 8
-        #: Where each log of the file starts (more than one: logs appended to each other).
-        self.log_starts = [0]
+        #: Each log of the file (more than one: logs appended to each other).
+        self.logs = [_Log(0)]
         #: Offsets of the chunks decompressed by :meth:`inspect`.
         self.inspected: set[int] = set()
 
@@ -531,7 +560,7 @@ class _Builder:
                 return
             if not self.read_header(pos + 8):
                 return
-            self.log_starts.append(log_start)
+            self.logs.append(_Log(log_start))
             self.damage.add(
                 f"{self.index.path}: a second log starts at byte {log_start}, after the"
                 " first one's footer (appended, as by a logger restarted); both are read"
@@ -546,7 +575,8 @@ class _Builder:
         """
         size = self.size
         idx = self.index
-        log_start = self.log_starts[-1]
+        log_no = len(self.logs) - 1
+        log = self.logs[log_no]
         last_chunk: ChunkRef | None = None
         inline: ChunkRef | None = None
         in_summary = False
@@ -608,6 +638,7 @@ class _Builder:
                         hdr.end_ns,
                         hdr.compression,
                         hdr.uncompressed_size,
+                        log=log_no,
                     )
                     idx.chunks.append(last_chunk)
                 elif op == Op.MESSAGE_INDEX:
@@ -621,9 +652,9 @@ class _Builder:
                 elif op in (Op.SCHEMA, Op.CHANNEL, Op.METADATA):
                     content = _read_at(f, start, length)
                     if op == Op.SCHEMA:
-                        self.define_schema(rec.parse_schema(content, 0, length), log_start)
+                        self.define_schema(rec.parse_schema(content, 0, length), log)
                     elif op == Op.CHANNEL:
-                        self.define_channel(rec.parse_channel(content, 0, length), log_start)
+                        self.define_channel(rec.parse_channel(content, 0, length), log)
                     else:
                         name, values = rec.parse_metadata(content, 0, length)
                         idx.metadata[name] = values
@@ -638,7 +669,9 @@ class _Builder:
                         raise RecordError(f"Message record of {length} bytes is too short")
                     channel_id, _seq, log_time, _pub = rec.MESSAGE_HEAD.unpack(head)
                     if inline is None:
-                        inline = ChunkRef(pos, 0, log_time, log_time, "", 0, counts={}, inline=True)
+                        inline = ChunkRef(
+                            pos, 0, log_time, log_time, "", 0, counts={}, inline=True, log=log_no
+                        )
                         idx.chunks.append(inline)
                     inline.length = end - inline.offset
                     inline.uncompressed_size = inline.length
@@ -656,36 +689,68 @@ class _Builder:
                 else:
                     last_chunk = None
             except _RedefinedError as err:
-                if log_start:  # the appended log is not read at all
-                    idx.chunks = [c for c in idx.chunks if c.offset < log_start]
-                    stop(log_start, str(err))
-                else:
-                    stop(pos, str(err))
+                stop(pos, str(err))
                 return None
             except RecordError as err:
                 stop(pos, f"malformed {_op_name(op)} record: {err}")
                 return None
             pos = end
 
-    def define_schema(self, s: SchemaRecord, log_start: int) -> None:
-        """Add a Schema record found in the data (the first definition of an id wins; a
-        different one under the same id is an error)."""
-        known = self.index.schemas.setdefault(s.id, s)
-        if known != s:
-            raise _RedefinedError(self.redefined("schema", s.id, s.name, log_start))
+    def define_schema(self, s: SchemaRecord, log: _Log) -> None:
+        """Add a Schema record found in the data of ``log``.
 
-    def define_channel(self, c: ChannelRecord, log_start: int) -> None:
-        """Add a Channel record found in the data (as :meth:`define_schema`)."""
-        known = self.index.channels.setdefault(c.id, c)
-        if known != c:
-            raise _RedefinedError(self.redefined("channel", c.id, c.topic, log_start))
+        Its id is kept where the index has it free or holds the same schema under it;
+        else the schema gets the id the index gives the same schema, or a new one. One
+        log defining an id twice, differently, is an error.
+        """
+        schemas = self.index.schemas
+        known = log.schemas.get(s.id)
+        if known is not None:
+            if schemas[known] != replace(s, id=known):
+                raise _RedefinedError(self.redefined("schema", s.id, s.name, log))
+            return
+        gid = _choose(schemas, s, s.id)
+        if gid is None:
+            raise _RedefinedError(f"schema {s.id} ({s.name!r}): no schema id is left")
+        log.schemas[s.id] = gid
+        schemas.setdefault(gid, replace(s, id=gid))
 
-    def redefined(self, what: str, id_: int, name: str, log_start: int) -> str:
-        where = f" by the log appended at byte {log_start}" if log_start else ""
-        return (
-            f"{what} {id_} ({name!r}) is defined again{where}, differently; what follows is"
-            " not read"
-        )
+    def define_channel(self, c: ChannelRecord, log: _Log) -> None:
+        """Add a Channel record found in the data of ``log`` (as :meth:`define_schema`;
+        its schema id is the index's)."""
+        channels = self.index.channels
+        c = replace(c, schema_id=log.schemas.get(c.schema_id, c.schema_id))
+        known = log.channels.get(c.id)
+        if known is not None:
+            if channels[known] != replace(c, id=known):
+                raise _RedefinedError(self.redefined("channel", c.id, c.topic, log))
+            return
+        gid = _choose(channels, c, c.id)
+        if gid is None:
+            raise _RedefinedError(f"channel {c.id} ({c.topic!r}): no channel id is left")
+        log.channels[c.id] = gid
+        channels.setdefault(gid, replace(c, id=gid))
+
+    def redefined(self, what: str, id_: int, name: str, log: _Log) -> str:
+        where = f" in the log appended at byte {log.start}" if log.start else ""
+        return f"{what} {id_} ({name!r}) is defined again{where}, differently"
+
+    def map_ids(self) -> None:
+        """Key every chunk's counts by the index's channel ids (see :class:`_Log`)."""
+        for chunk in self.index.chunks:
+            ids = self.logs[chunk.log].channels
+            if all(k == v for k, v in ids.items()) and (
+                chunk.counts is None or set(chunk.counts) <= set(ids)
+            ):
+                continue
+            # An id the log never defined maps to none of the index's (negative) ids.
+            full = {k: ids.get(k, -1 - k) for k in (*ids, *(chunk.counts or ()))}
+            chunk.id_map = full
+            if chunk.counts is not None:
+                chunk.counts = {full[k]: v for k, v in chunk.counts.items()}
+            chunk.message_index_offsets = {
+                full.get(k, -1 - k): v for k, v in chunk.message_index_offsets.items()
+            }
 
     def estimate_lost(self, chunk_head: bytes) -> tuple[int, bool]:
         """Messages in a cut chunk (from its header), estimated from intact chunks."""
@@ -709,7 +774,8 @@ class _Builder:
         idx = self.index
         if not idx.has_summary:
             for chunk in idx.chunks:
-                known = chunk.counts is not None and set(chunk.counts) <= set(idx.channels)
+                defined = self.logs[chunk.log].channels
+                known = chunk.counts is not None and set(chunk.counts) <= set(defined)
                 if not known:
                     self.inspect(chunk)
             # Schemas that only chunks hold (channels defined outside them, or with message
@@ -721,6 +787,8 @@ class _Builder:
                     break
                 if not chunk.inline and chunk.offset not in self.inspected:
                     self.inspect(chunk)
+            if len(self.logs) > 1:
+                self.map_ids()
         self.drop_repeated_chunks()
         if not idx.has_summary:
             # Drop chunks known to hold nothing (or lost while inspecting them).
@@ -780,7 +848,7 @@ class _Builder:
     def inspect(self, chunk: ChunkRef) -> None:
         """Decompress a chunk to learn its channels (and definitions inside it)."""
         self.inspected.add(chunk.offset)
-        log_start = max(s for s in self.log_starts if s <= chunk.offset)
+        log = self.logs[chunk.log]
         try:
             data = load_chunk(self.f, chunk, self.index)
         except DamagedLogError as err:
@@ -806,9 +874,9 @@ class _Builder:
                     channel_id = int.from_bytes(data[start : start + 2], "little")
                     counts[channel_id] = counts.get(channel_id, 0) + 1
                 elif op == Op.SCHEMA:
-                    self.define_schema(rec.parse_schema(data, start, end), log_start)
+                    self.define_schema(rec.parse_schema(data, start, end), log)
                 elif op == Op.CHANNEL:
-                    self.define_channel(rec.parse_channel(data, start, end), log_start)
+                    self.define_channel(rec.parse_channel(data, start, end), log)
         except (CorruptChunkError, RecordError, _RedefinedError) as err:
             if not self.allow_damaged:
                 raise CorruptChunkError(f"{where}: {err}") from err
@@ -829,6 +897,22 @@ class _Builder:
         size = sum(c.uncompressed_size for c in self.index.chunks if c.counts)
         per_message = size / messages if messages else 100.0
         return round(min(chunk.uncompressed_size, MAX_CHUNK_BYTES) / per_message)
+
+
+def _choose(table: dict[int, _R], record: _R, local_id: int) -> int | None:
+    """The index id for ``record`` (a schema or channel with id ``local_id`` in its log):
+    ``local_id`` if free or holding the same record, else an id holding the same record,
+    else the first free one (None if all 65535 are taken)."""
+
+    def same(gid: int) -> bool:
+        return table[gid] == replace(record, id=gid)
+
+    if local_id not in table or same(local_id):
+        return local_id
+    found = next((gid for gid in table if same(gid)), None)
+    if found is not None:
+        return found
+    return next((i for i in range(1, 1 << 16) if i not in table), None)
 
 
 def build_index(path: Path, f: BinaryIO, size: int, allow_damaged: bool) -> LogIndex:

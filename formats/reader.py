@@ -395,7 +395,7 @@ class LogReader:
             head = f.read(15)
             if len(head) < 15 or head[0] != Op.MESSAGE_INDEX:
                 return None
-            if int.from_bytes(head[9:11], "little") != cid:
+            if int.from_bytes(head[9:11], "little") != chunk.local_id(cid):
                 return None
             counts[cid] = int.from_bytes(head[11:15], "little") // 16
         return counts
@@ -465,6 +465,7 @@ class LogReader:
         out: list[tuple[int, int, int, memoryview]] = []
         lo = start_ns if start_ns is not None else -1
         hi = end_ns if end_ns is not None else 1 << 64
+        id_map = chunk.id_map
         try:
             for op, start, end in walk_records(data, where):
                 if op != Op.MESSAGE:
@@ -472,6 +473,8 @@ class LogReader:
                 if end - start < MESSAGE_HEAD.size:
                     raise CorruptChunkError(f"{where}: Message record at {start - 9} too short")
                 channel_id, _seq, log_time, _pub = _unpack_head(data, start)
+                if id_map is not None:  # a log appended to another, numbered otherwise
+                    channel_id = id_map.get(channel_id, -1)
                 if channel_id in ids and lo <= log_time < hi:
                     out.append(
                         (log_time, start - 9, channel_id, mv[start + MESSAGE_HEAD.size : end])
@@ -712,16 +715,17 @@ class LogReader:
             set(chunk.message_index_offsets) == {cid}
         )
         result = None
+        local = chunk.local_id(cid)  # the id in the chunk's records
         if only_this and not chunk.inline:
             result = decode_records(
-                data, codec.registry, codec.name, cid, offsets=None, wanted=wanted
+                data, codec.registry, codec.name, local, offsets=None, wanted=wanted
             )
         if result is None:
-            offsets = self._offsets(data, cid, chunk)
+            offsets = self._offsets(data, local, chunk)
             if offsets is None or len(offsets) == 0:
                 return None
             result = decode_records(
-                data, codec.registry, codec.name, cid, offsets=offsets, wanted=wanted
+                data, codec.registry, codec.name, local, offsets=offsets, wanted=wanted
             )
         if result is None:
             return None

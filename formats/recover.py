@@ -149,10 +149,16 @@ def _copy(reader: LogReader, sink: McapSink) -> None:
         counts = chunk.counts or {}
         single = next(iter(counts)) if len(counts) == 1 else None
         if single is not None and single in known and not chunk.inline:
-            uniform = _uniform(data, single)
+            uniform = _uniform(data, chunk.local_id(single))
             if uniform is not None:
                 itemsize, times = uniform
-                sink.add_records(single, np.frombuffer(data, np.uint8), times, itemsize)
+                raw = np.frombuffer(data, np.uint8)
+                if chunk.id_map is not None:  # renumbered: the records carry the new id
+                    raw = raw.copy()
+                    raw.reshape(-1, itemsize)[:, 9:11] = np.frombuffer(
+                        single.to_bytes(2, "little"), np.uint8
+                    )
+                sink.add_records(single, raw, times, itemsize)
                 continue
         where = f"{index.path}: chunk at byte {chunk.offset}"
         try:
@@ -164,6 +170,8 @@ def _copy(reader: LogReader, sink: McapSink) -> None:
             if op != Op.MESSAGE or end - start < MESSAGE_HEAD.size:
                 continue
             channel_id, seq, log_time, publish_time = MESSAGE_HEAD.unpack_from(data, start)
+            if chunk.id_map is not None:
+                channel_id = chunk.id_map.get(channel_id, -1)
             if channel_id not in known:
                 reader._damage.add(
                     f"{where}: message on undefined channel {channel_id} dropped", messages_lost=1

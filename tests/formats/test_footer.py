@@ -140,22 +140,36 @@ def test_an_appended_log_is_read_with_the_first(log: Path, tmp_path: Path) -> No
     assert len(streamed) == 2
 
 
-def test_an_appended_log_that_redefines_a_channel_is_reported_not_misread(
+def test_an_appended_log_that_numbers_its_channels_otherwise_is_read(
     log: Path, tmp_path: Path
 ) -> None:
     second = tmp_path / "other.mcap"
-    with LogWriter(second) as w:  # channel 1 is another topic and type here
-        ch = w.add_channel("/inclinometer", "shearer_msgs/msg/Inclinometer")
-        w.write(ch, T0_NS + 100 * 10**9, {"pitch_rad": 0.1})
+    with LogWriter(second, chunk_size=1024) as w:  # ids 1 and 2 are other channels here
+        inc = w.add_channel("/inclinometer", "shearer_msgs/msg/Inclinometer")
+        cut = w.add_channel("/cutter", "shearer_msgs/msg/Cutter", frame_id="cutter")
+        imu = w.add_channel("/imu", "sensor_msgs/msg/Imu", frame_id="imu_arm_left")
+        t = T0_NS + 100 * 10**9 + np.arange(80, dtype=np.int64) * 10**6
+        w.write_columns(inc, t, {"pitch_rad": np.linspace(0, 1, 80)})
+        w.write_columns(imu, t, {"angular_velocity.z": -np.arange(80.0)})
+        w.write(cut, int(t[0]), {"angle_left_rad": 0.25})
     both = tmp_path / "appended.mcap"
     first = log.read_bytes()
     both.write_bytes(first + second.read_bytes())
     r = LogReader(both, allow_damaged=True)
-    assert _all(r) == _all(LogReader(log))
+    expected = sorted(_all(LogReader(log)) + _all(LogReader(second)), key=lambda m: m[1])
+    assert _all(r) == expected
     report = r.damage
-    assert report is not None
-    assert report.bytes_lost == second.stat().st_size
-    assert any(f"appended at byte {len(first)}" in p for p in report.problems)
+    assert report is not None and report.messages_lost == 0 and report.bytes_lost == 0
+    assert any(f"a second log starts at byte {len(first)}" in p for p in report.problems)
+    pitch = r.read_columns("/inclinometer")["pitch_rad"]
+    assert pitch.tolist() == np.linspace(0, 1, 80).tolist()
+    imu_z = r.read_columns("/imu", ["angular_velocity.z"])["angular_velocity.z"]
+    assert imu_z[-80:].tolist() == (-np.arange(80.0)).tolist() and len(imu_z) == 480
+    assert r.read_columns("/cutter")["angle_left_rad"][-1] == 0.25
+    out = tmp_path / "copy.mcap"
+    assert recover(both, out).messages_lost == 0
+    copy = LogReader(out)  # equal log times: in the copy's file order
+    assert copy.damage is None and sorted(_all(copy)) == sorted(expected)
 
 
 def test_a_repeated_chunk_is_read_once_and_counted(log: Path, tmp_path: Path) -> None:
