@@ -274,3 +274,28 @@ def test_recover_drops_an_attachment_failing_its_crc(tmp_path: Path) -> None:
     assert any("fails its CRC" in p for p in report.problems)
     with out.open("rb") as f:
         assert list(make_reader(f).iter_attachments()) == []
+
+
+def test_an_appended_log_cut_short_keeps_the_first_whole(log: Path, tmp_path: Path) -> None:
+    second = _second_log(tmp_path / "second.mcap", T0_NS + 60 * 10**9, 150)
+    both = tmp_path / "appended_cut.mcap"
+    tail = second.read_bytes()
+    both.write_bytes(log.read_bytes() + tail[: len(tail) // 2])
+    r = LogReader(both, allow_damaged=True)
+    report = r.damage
+    assert report is not None and report.truncated
+    first = _all(LogReader(log))
+    got = _all(r)
+    assert got[: len(first)] == first and len(got) > len(first)
+
+
+def test_an_intact_log_is_read_from_its_summary(log: Path, tmp_path: Path) -> None:
+    """The checks of the summary cost a few reads, not a scan (and find nothing)."""
+    r = LogReader(log)
+    assert r._index.has_summary and r.damage is None
+    cut = tmp_path / "no_summary.mcap"  # the same log without a summary: scanned
+    data = bytearray(log.read_bytes())
+    struct.pack_into("<QQI", data, len(data) - _FOOTER_FROM_END + 9, 0, 0, 0)
+    cut.write_bytes(bytes(data))
+    s = LogReader(cut)
+    assert not s._index.has_summary and s.damage is None and _all(s) == _all(r)
