@@ -489,8 +489,9 @@ class _Builder:
         return True
 
     def data_start_indexed(self, first: int, chunk_offsets: set[int], summary_start: int) -> bool:
-        """False (after recording why) if the data section holds messages before ``first``,
-        the first record the summary indexes.
+        """False if the data section holds messages before ``first``, the first record the
+        summary indexes (recorded as damage unless they are Message records outside chunks,
+        which a summary does not index).
 
         Such data is not covered by the summary: typically a log that another log was
         appended to, whose summary indexes only the second. Up to
@@ -505,10 +506,9 @@ class _Builder:
             op, length = RECORD_PREFIX.unpack_from(block, pos - self.data_start)
             if op == Op.DATA_END and pos + 9 + length == summary_start:
                 return True  # a log without chunks
-            if (op in (Op.CHUNK, Op.MESSAGE) and pos not in chunk_offsets) or op in (
-                Op.DATA_END,
-                Op.FOOTER,
-            ):
+            if op == Op.MESSAGE:
+                return False  # messages outside chunks, which no index covers: not damage
+            if (op == Op.CHUNK and pos not in chunk_offsets) or op in (Op.DATA_END, Op.FOOTER):
                 self.corrupt(
                     pos,
                     f"the summary does not index the {_op_name(op)} record at byte {pos}"

@@ -299,3 +299,24 @@ def test_an_intact_log_is_read_from_its_summary(log: Path, tmp_path: Path) -> No
     cut.write_bytes(bytes(data))
     s = LogReader(cut)
     assert not s._index.has_summary and s.damage is None and _all(s) == _all(r)
+
+
+def test_an_appended_log_whose_summary_indexes_only_itself(log: Path, tmp_path: Path) -> None:
+    """The ``mcap`` writer appending to a file writes offsets from the file's start: the
+    last summary is valid, but indexes the second log only."""
+    both = tmp_path / "appended_abs.mcap"
+    both.write_bytes(log.read_bytes())
+    with both.open("r+b") as f:
+        f.seek(0, 2)
+        w = Writer(f)
+        w.start(profile="x")
+        ch = w.register_channel("/extra", "raw", 0)
+        for i in range(50):
+            w.add_message(ch, T0_NS + 10**12 + i, b"abc", 0)
+        w.finish()
+    r = LogReader(both, allow_damaged=True)
+    assert r.channels["/extra"].message_count == 50
+    assert _all(r)[:-50] == _all(LogReader(log))
+    report = r.damage
+    assert report is not None and report.messages_lost == 0
+    assert any("the summary does not index the CHUNK record" in p for p in report.problems)
