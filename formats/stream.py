@@ -124,6 +124,11 @@ class _Stream:
             self.crc = zlib.crc32(magic) if self.validate else 0
             yield from self.log()
             end = self.f.read(8)
+            if len(end) < 8:
+                raise TruncatedLogError(
+                    f"{self.where}: truncated at byte {self.size} of {self.size}: the file"
+                    " ends before the magic bytes after the Footer"
+                )
             if end != MAGIC:
                 raise CorruptLogError(
                     f"{self.where}: corrupt at byte {self.pos}: the Footer is not followed by"
@@ -135,7 +140,7 @@ class _Stream:
 
     def log(self) -> Iterator[Record]:
         """The records of one log, Header to Footer (after its leading magic)."""
-        summary_crc_start: int | None = None
+        after_data_end = False  # the summary CRC covers what follows the Data End record
         while True:
             offset = self.pos
             before = self.crc  # the data section's CRC stops before the Data End record
@@ -145,7 +150,7 @@ class _Stream:
                 content = self.read(length, "the Footer record")
                 footer = self.parse(op, content, offset)
                 assert isinstance(footer, rec.FooterRecord)
-                if self.validate and footer.summary_crc and summary_crc_start is not None:
+                if self.validate and footer.summary_crc and after_data_end:
                     actual = zlib.crc32(content[:16], crc_before)
                     if actual != footer.summary_crc:
                         raise CorruptLogError(
@@ -165,7 +170,7 @@ class _Stream:
                         f" {data_crc:#010x} != {end.data_section_crc:#010x}"
                     )
                 self.crc = 0
-                summary_crc_start = self.pos
+                after_data_end = True
                 yield end
                 continue
             content = self.read(length, f"a record of {length} bytes")

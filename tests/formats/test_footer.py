@@ -18,7 +18,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from formats import LogReader, LogWriter, read_records, recover
 from formats import records as rec
-from formats.errors import CorruptLogError
+from formats.errors import CorruptLogError, LogNotFoundError, TruncatedLogError
 
 from .helpers import T0_NS
 
@@ -320,3 +320,27 @@ def test_an_appended_log_whose_summary_indexes_only_itself(log: Path, tmp_path: 
     report = r.damage
     assert report is not None and report.messages_lost == 0
     assert any("the summary does not index the CHUNK record" in p for p in report.problems)
+
+
+def test_the_streamed_reader_names_damage(log: Path, tmp_path: Path) -> None:
+    data = log.read_bytes()
+    records = list(read_records(log))
+    assert isinstance(records[0], rec.HeaderRecord) and isinstance(records[-1], rec.FooterRecord)
+    assert sum(isinstance(r, rec.MessageRecord) for r in records) == 400 + 200 + 9
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(TruncatedLogError, match="truncated at byte"):
+        list(read_records(cut))
+    offset, _length, _n = _chunks(log)[1]
+    flipped = bytearray(data)
+    flipped[offset + 80] ^= 0xFF  # inside the chunk's compressed records
+    bad = tmp_path / "chunk.mcap"
+    bad.write_bytes(bytes(flipped))
+    with pytest.raises(CorruptLogError, match=f"chunk at byte {offset}"):
+        list(read_records(bad))
+    tail = tmp_path / "tail.mcap"
+    tail.write_bytes(data + b"junk" * 4)
+    with pytest.raises(CorruptLogError, match="are not another MCAP log"):
+        list(read_records(tail))
+    with pytest.raises(LogNotFoundError):
+        list(read_records(tmp_path / "nothing.mcap"))
