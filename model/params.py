@@ -170,6 +170,8 @@ class CuttingParams(_Section):
 class SeamParams(_Section):
     height: float = _p(doc="seam height [m]")
     face_length: float = _p(doc="face length [m]")
+    shield_pitch: float = _p(doc="shield (roof support) pitch along the face [m]")
+    shields: int = _p("count", "shields on the face, numbered from the maingate")
 
 
 @dataclass(frozen=True, slots=True)
@@ -238,6 +240,7 @@ class SensorParams(_Section):
     inclinometer_rate: float = _p()
     strain_sd: float = _p(doc="[microstrain]")
     strain_rate: float = _p()
+    position_rate: float = _p(doc="shearer position system (maingate distance, shield) [Hz]")
 
     @property
     def gyro_sd(self) -> float:

@@ -38,10 +38,15 @@ from .scoring import face_offset, score
 from .seam import SeamSettings, seam_features
 from .signature import lacing_picks
 from .stats import RevolutionStats, aggregate, face_bins, revolution_stats
+from .when import iso, resolve_zone, zone_label
+from .where import FaceFrame, origin_from_log, parse_face_origin
 
 __all__ = ["SCHEMA_VERSION", "ReportOptions", "ReportResult", "make_report", "output_paths"]
 
 SCHEMA_VERSION = 1
+#: Shield (roof support) pitch when the parameter file gives none [m]: the 1.75 m
+#: shield of most longwall faces (2.05 m on the largest).
+DEFAULT_SHIELD_PITCH_M = 1.75
 ProgressFn = Callable[[float, float], None]
 N_ORDERS = 6
 MAX_EVENT_FIGURES = 4
@@ -60,6 +65,14 @@ class ReportOptions:
     fail_on: tuple[str, ...] = ()
     pick: PickSettings = field(default_factory=PickSettings)
     seam: SeamSettings = field(default_factory=SeamSettings)
+    #: time zone of the tables, the plots and the JSON's ISO times (``--tz``): an IANA
+    #: name, ``UTC``, or None for the machine's local zone
+    tz: str | None = None
+    #: ``--face-origin``: metres from the maingate or ``shield:N`` at the log's start
+    face_origin: str | None = None
+    #: add the wall-clock times (``timing_s``) to report.json: the same input then no
+    #: longer gives the same bytes
+    timings: bool = False
 
     def __post_init__(self) -> None:
         unknown = [k for k in self.fail_on if k not in EVENT_KINDS]
@@ -68,6 +81,7 @@ class ReportOptions:
                                    f"(choose from {', '.join(EVENT_KINDS)})")
         if not 0.5 <= self.face_bin_m <= 100.0:
             raise ReportUsageError(f"face bin must lie in [0.5, 100] m, got {self.face_bin_m}")
+        resolve_zone(self.tz)
 
 
 @dataclass(slots=True)
@@ -172,17 +186,48 @@ def _revolutions(est: Estimate, params: ShearerParams,
     return out
 
 
+#: Units of revolutions.parquet's columns (each field's ``unit`` metadata); the drum
+#: order columns take their force's unit (amplitude) or rad (phase).
+REVOLUTION_UNITS = {
+    "drum": "left or right", "revolution": "index within the drum", "t_start_ns":
+    "ns since epoch, UTC", "t_end_ns": "ns since epoch, UTC", "face_position_m":
+    "m, odometry from the log's start", "maingate_distance_m": "m from the maingate",
+    "shield": "shield number from the maingate", "pass": "pass index from 0",
+    "direction": "+1 away from the maingate, -1 towards it", "leading": "true: leading drum",
+    "cutting": "true: cutting revolution", "full_web": "true: cuts the full web",
+    "drum_speed_rad_s": "rad/s", "haulage_speed_m_s": "m/s", "power_w": "W",
+    "specific_energy_j_m3": "J/m^3", "imbalance_share": "share of the web (1/16: a vane pick)",
+    "imbalance_angle_rad": "rad from the drum's reference pick, [0, 2 pi)",
+    "out_of_seam_score": "baseline scale units",
+}
+
+
+def _unit_of(name: str) -> str:
+    if name in REVOLUTION_UNITS:
+        return REVOLUTION_UNITS[name]
+    if name.endswith("_phase_rad"):
+        return "rad"
+    return "N m" if name.startswith("T_c") else "N"
+
+
 def _revolution_table(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
-                      rstats: dict[str, RevolutionStats], det: Detections) -> bytes:
+                      rstats: dict[str, RevolutionStats], det: Detections,
+                      frame: FaceFrame, metadata: dict[str, str]) -> bytes:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     tables = []
     for d, r in revs.items():
         ro = roles[d]
+        mg = r.face_m + frame.origin_m if frame.known else np.full(r.n, np.nan)
+        shield = (np.clip(np.floor(mg / frame.shield_pitch_m) + 1, 1, frame.shields)
+                  if frame.known else np.zeros(r.n))
         cols: dict[str, Any] = {
             "drum": np.full(r.n, d), "revolution": np.arange(r.n),
             "t_start_ns": r.t_start_ns, "t_end_ns": r.t_end_ns, "face_position_m": r.face_m,
+            "maingate_distance_m": mg,
+            "shield": pa.array(np.where(np.isfinite(shield), shield, 0).astype(np.int32),
+                               mask=~np.isfinite(mg)),
             "pass": ro.pass_index, "direction": ro.direction, "leading": ro.leading,
             "cutting": ro.cutting, "full_web": ro.full_web,
             "drum_speed_rad_s": r.speed_rad_s, "haulage_speed_m_s": r.haul_m_s,
@@ -203,6 +248,9 @@ def _revolution_table(revs: dict[str, Revolutions], roles: dict[str, RevolutionR
         cols["out_of_seam_score"] = det.seam_score[d]
         tables.append(pa.table(cols))
     table = pa.concat_tables(tables)
+    fields = [f.with_metadata({"unit": _unit_of(f.name)}) for f in table.schema]
+    table = table.cast(pa.schema(fields, metadata={k.encode(): v.encode()
+                                                   for k, v in metadata.items()}))
     buf = io.BytesIO()
     pq.write_table(table, buf, compression="zstd")
     return buf.getvalue()
@@ -268,6 +316,9 @@ def make_report(input_path: Path, options: ReportOptions, *,
     elif extras.arms is None:
         warnings.append(f"{log_path}: no arm angles or pitch; drum axis motion from odometry")
 
+    frame = _face_frame(params, extras, options.face_origin)
+    tz = resolve_zone(options.tz)
+
     revs = _revolutions(est, params, extras)
     passes = find_passes(est.t_ns, est.face_m, params)
     roles = {d: roles_of(revs[d], passes, params) for d in DRUMS}
@@ -281,7 +332,14 @@ def make_report(input_path: Path, options: ReportOptions, *,
     rstats = {d: revolution_stats(revs[d], roles[d], params) for d in DRUMS}
     stats = aggregate(revs, roles, rstats, passes, N_ORDERS)
     bins = face_bins(revs, roles, rstats, options.face_bin_m)
-    events_json = [e.to_json() for e in det.events]
+    events_json = [_placed(e.to_json(), frame, tz) for e in det.events]
+    for p in stats["passes"]:
+        _placed(p, frame, tz)
+    for b in bins:
+        b["maingate_from_m"] = (round(frame.from_maingate(b["face_from_m"]), 3)
+                                if frame.known else None)
+        b["maingate_to_m"] = (round(frame.from_maingate(b["face_to_m"]), 3)
+                              if frame.known else None)
     scored: dict[str, Any] | None = None
     if extras is not None and extras.truth_events is not None:
         offset = face_offset(extras.truth_events, est.t_ns, est.face_m)
@@ -297,8 +355,11 @@ def make_report(input_path: Path, options: ReportOptions, *,
             "design": est.metadata.get("design"), "params_name": params.name,
             "params_digest": params.digest, "start_time_ns": int(est.t_ns[0]),
             "end_time_ns": int(est.t_ns[-1]),
+            "time_zone": zone_label(tz), "start_time": iso(int(est.t_ns[0]), tz),
+            "end_time": iso(int(est.t_ns[-1]), tz),
             "duration_s": round((int(est.t_ns[-1]) - int(est.t_ns[0])) * 1e-9, 3),
             "scenario": extras.scenario if extras is not None else {},
+            "face_frame": frame.to_json(),
         },
         "summary": _summary(det.events, passes, failed, options.fail_on),
         "events": events_json,
@@ -316,7 +377,8 @@ def make_report(input_path: Path, options: ReportOptions, *,
     t_fig = time.perf_counter()
     figure_files: list[tuple[str, bytes, str]] = []
     if options.figures:
-        figure_files = _figures(est, revs, roles, rstats, passes, det, options, quality)
+        figure_files = _figures(est, revs, roles, rstats, passes, det, options, quality,
+                                frame, tz)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     if figure_files:
@@ -326,18 +388,20 @@ def make_report(input_path: Path, options: ReportOptions, *,
         p = out_dir / "figures" / name
         _write(p, png, options.overwrite)
         paths.append(p)
-    _write(out_dir / "revolutions.parquet", _revolution_table(revs, roles, rstats, det),
+    _write(out_dir / "revolutions.parquet",
+           _revolution_table(revs, roles, rstats, det, frame, _parquet_metadata(doc)),
            options.overwrite)
-    doc["timing_s"] = {"estimate": round(est_wall, 2),
-                       "analysis": round(t_fig - t_read, 2),
-                       "figures": round(time.perf_counter() - t_fig, 2)}
+    if options.timings:
+        doc["timing_s"] = {"estimate": round(est_wall, 2),
+                           "analysis": round(t_fig - t_read, 2),
+                           "figures": round(time.perf_counter() - t_fig, 2)}
     from .document import render_html
 
-    page = render_html(doc, [(f"figures/{n}", cap) for n, _, cap in figure_files])
+    page = render_html(doc, figure_files)
     _write(out_dir / "report.html", page.encode("utf-8"), options.overwrite)
-    doc["timing_s"]["total"] = round(time.perf_counter() - started, 2)
-    text = json.dumps(doc, indent=1, allow_nan=False, default=_json_default)
-    _write(out_dir / "report.json", text.encode("utf-8"), options.overwrite)
+    if options.timings:
+        doc["timing_s"]["total"] = round(time.perf_counter() - started, 2)
+    _write(out_dir / "report.json", report_json(doc).encode("utf-8"), options.overwrite)
     return ReportResult(doc, out_dir / "report.json", out_dir / "report.html", paths, failed,
                         warnings, time.perf_counter() - started, est_wall, damaged,
                         quality.diverged)
@@ -355,6 +419,70 @@ def _remove_stale(figs: Path, keep: set[str]) -> None:
         for p in figs.glob(pattern):
             if p.name not in keep:
                 p.unlink(missing_ok=True)
+
+
+def report_json(doc: dict[str, Any]) -> str:
+    """report.json's text: the same document gives the same bytes (no NaN: null)."""
+    return json.dumps(doc, indent=1, allow_nan=False, default=_json_default)
+
+
+def _shield_geometry(params: ShearerParams) -> tuple[float, int]:
+    """The face's shield pitch [m] and shield count (the parameter file's [seam])."""
+    pitch = float(getattr(params.seam, "shield_pitch", DEFAULT_SHIELD_PITCH_M))
+    count = getattr(params.seam, "shields", None)
+    if count is None:
+        count = max(1, round(params.seam.face_length / pitch))
+    return pitch, int(count)
+
+
+def _face_frame(params: ShearerParams, extras: LogExtras | None,
+                given: str | None) -> FaceFrame:
+    """Where odometry zero lies from the maingate: --face-origin, the log, or unknown."""
+    pitch, count = _shield_geometry(params)
+    if given is not None:
+        return FaceFrame(parse_face_origin(given, pitch, count), "option", pitch, count,
+                         given.strip())
+    if extras is not None and extras.maingate is not None and extras.odometry is not None:
+        origin = origin_from_log(extras.odometry[0], extras.odometry[1], extras.maingate[0],
+                                 extras.maingate[1])
+        if origin is not None:
+            return FaceFrame(origin, "log", pitch, count)
+    return FaceFrame(0.0, "none", pitch, count)
+
+
+def _placed(item: dict[str, Any], frame: FaceFrame, tz: Any) -> dict[str, Any]:
+    """Add to an event or a pass its ISO times and its place from the maingate (in place).
+
+    ``*_time_ns`` (UTC) and ``face_*_m`` (odometry) stay; ``*_time`` is the same instant
+    in the report's zone, ``maingate_*_m`` and ``shield_*`` the place as the mine names
+    it (null when the log's origin is unknown).
+    """
+    for key in ("start", "end", "detected"):
+        if f"{key}_time_ns" in item:
+            item[f"{key}_time"] = iso(item[f"{key}_time_ns"], tz)
+    for key in ("start", "end"):
+        odo = item.get(f"face_{key}_m")
+        if odo is None or not frame.known:
+            item[f"maingate_{key}_m"] = item[f"shield_{key}"] = None
+            continue
+        item[f"maingate_{key}_m"] = round(frame.from_maingate(float(odo)), 3)
+        item[f"shield_{key}"] = frame.shield(float(odo))
+    return item
+
+
+def _parquet_metadata(doc: dict[str, Any]) -> dict[str, str]:
+    """revolutions.parquet's file metadata, like the estimate's: what it came from."""
+    inp = doc["input"]
+    frame = inp["face_frame"]
+    return {
+        "schema_version": str(SCHEMA_VERSION), "generator": "shearer report",
+        "source_estimate": str(inp["estimate"]), "source_log": str(inp["log"] or ""),
+        "design": str(inp["design"] or ""), "params_name": str(inp["params_name"]),
+        "params_digest": str(inp["params_digest"] or ""),
+        "start_time_ns": str(inp["start_time_ns"]), "time_zone": str(inp["time_zone"]),
+        "face_origin_m": str(frame["origin_m"]), "face_origin_source": str(frame["source"]),
+        "shield_pitch_m": str(frame["shield_pitch_m"]), "shields": str(frame["shields"]),
+    }
 
 
 def _json_default(x: Any) -> Any:
@@ -394,21 +522,21 @@ def _summary(events: list[ReportEvent], passes: list[Pass], failed: list[str],
 
 def _figures(est: Estimate, revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
              rstats: dict[str, RevolutionStats], passes: list[Pass], det: Detections,
-             options: ReportOptions,
-             quality: EstimateQuality | None = None) -> list[tuple[str, bytes, str]]:
+             options: ReportOptions, quality: EstimateQuality | None = None,
+             frame: FaceFrame | None = None, tz: Any = None) -> list[tuple[str, bytes, str]]:
     from . import figures as fg
 
     out: list[tuple[str, bytes, str]] = []
     out.append(("timeline.png", fg.timeline_figure(est.t_ns, est.face_m, passes, det.events,
-                                                 [] if quality is None else quality.windows),
+                                                 [] if quality is None else quality.windows,
+                                                 frame, tz),
                 "Shift timeline: face position with the passes (shaded by leading drum) and "
                 "the events of each drum."))
-    out.append(("face.png", fg.face_figure(revs, roles, rstats, passes, det.events),
+    out.append(("face.png", fg.face_figure(revs, roles, rstats, passes, det.events, frame),
                 "Torque, vertical force and specific energy along the face, per pass and drum; "
                 "shaded: out-of-seam episodes (brown roof, green floor); purple lines: lost "
                 "picks."))
-    out.append(("evidence.png", fg.evidence_figure(revs, det, options.seam.on_score,
-                                                   int(est.t_ns[0])),
+    out.append(("evidence.png", fg.evidence_figure(revs, det, options.seam.on_score, tz),
                 "What the detectors saw: each drum's pick imbalance (a lost vane pick adds "
                 "6.25 % of the web) and its out-of-seam score with the threshold."))
     picks = [e for e in det.events if e.kind == "pick_failure"][:MAX_EVENT_FIGURES]
@@ -425,8 +553,16 @@ def _figures(est: Estimate, revs: dict[str, Revolutions], roles: dict[str, Revol
     if not picks:
         seam = [e for e in det.events if e.kind == "out_of_seam"][:1]
         drum = seam[0].drum if seam else max(DRUMS, key=lambda d: int(roles[d].cutting.sum()))
-        out.append(("angle.png", fg.angle_figure(est, revs[drum], roles[drum],
-                                                 seam[0] if seam else None),
-                    f"Forces of the {drum} drum against drum angle over 40 healthy "
-                    "revolutions and their synchronous average."))
+        ev = seam[0] if seam else None
+        n = fg.angle_revolutions(revs[drum], roles[drum], ev)
+        if n < fg.MIN_ANGLE_REVS:
+            caption = (f"Forces of the {drum} drum against drum angle: not drawn, only {n} "
+                       "steady revolutions.")
+        else:
+            what = ("in coal before the out-of-seam episode" if ev is not None
+                    else "of steady cutting")
+            caption = (f"Forces of the {drum} drum against drum angle over {n} revolutions "
+                       f"{what} and their synchronous average"
+                       + (", and the average during the episode." if ev is not None else "."))
+        out.append(("angle.png", fg.angle_figure(est, revs[drum], roles[drum], ev), caption))
     return out

@@ -27,9 +27,11 @@ from .passes import Pass, RevolutionRoles
 from .quality import TimeWindow
 from .revolutions import FORCES_OF, Revolutions
 from .stats import RevolutionStats
+from .when import zone_label
+from .where import FaceFrame
 
-__all__ = ["angle_figure", "evidence_figure", "face_figure", "spectrum_figure",
-           "timeline_figure"]
+__all__ = ["MIN_ANGLE_REVS", "angle_figure", "angle_revolutions", "evidence_figure",
+           "face_figure", "spectrum_figure", "timeline_figure"]
 
 DRUM_COLOURS = {"left": "#1f77b4", "right": "#d62728"}
 CONTACT_COLOURS = {"roof": "#8c564b", "floor": "#2ca02c"}
@@ -56,12 +58,57 @@ def _png(fig: Any) -> bytes:
     return buf.getvalue()
 
 
-def _hours(t_ns: NDArray[np.int64] | int, t0_ns: int) -> Any:
-    return (np.asarray(t_ns, dtype=np.float64) - t0_ns) / 3.6e12
+#: Fewest revolutions the forces-against-angle figure draws: below it, the figure says
+#: so instead of showing empty panels (a synchronous average of fewer turns is noise).
+MIN_ANGLE_REVS = 5
+
+_NS_PER_DAY = 86_400e9
 
 
-def _minutes_or_hours(span_s: float) -> tuple[float, str]:
-    return (60.0, "min") if span_s < 2 * 3600 else (3600.0, "h")
+def _dates(t_ns: NDArray[np.int64] | int) -> Any:
+    """Log times [ns, UTC] as matplotlib date numbers (days since its epoch)."""
+    import matplotlib.dates as mdates
+
+    t0 = float(mdates.date2num(np.datetime64(0, "ns")))  # type: ignore[no-untyped-call]
+    return t0 + np.asarray(t_ns, dtype=np.float64) / _NS_PER_DAY
+
+
+def _time_axis(ax: Any, tz: Any) -> None:
+    """Dated local times on ``ax``'s x axis (ISO order: 2026-01-05, 06:30)."""
+    import matplotlib.dates as mdates
+
+    loc = mdates.AutoDateLocator(tz=tz, minticks=4, maxticks=10)  # type: ignore[no-untyped-call]
+    fmt = mdates.ConciseDateFormatter(  # type: ignore[no-untyped-call]
+        loc, tz=tz, formats=["%Y", "%Y-%m", "%m-%d", "%H:%M", "%H:%M", "%H:%M:%S"],
+        zero_formats=["", "%Y", "%Y-%m", "%Y-%m-%d", "%H:%M", "%H:%M"],
+        offset_formats=["", "%Y", "%Y-%m", "%Y-%m-%d", "%Y-%m-%d", "%Y-%m-%d %H:%M"])
+    ax.xaxis.set_major_locator(loc)
+    ax.xaxis.set_major_formatter(fmt)
+    ax.set_xlabel(f"time ({zone_label(tz)})")
+
+
+def _shield_axis(ax: Any, frame: FaceFrame, which: str = "x") -> None:
+    """A second axis with the shield numbers over a face axis in metres from the maingate."""
+    if not frame.known:
+        return
+    p = frame.shield_pitch_m
+
+    def fwd(m: Any) -> Any:
+        return np.asarray(m) / p + 0.5
+
+    def back(k: Any) -> Any:
+        return (np.asarray(k) - 0.5) * p
+
+    if which == "x":
+        sec = ax.secondary_xaxis("top", functions=(fwd, back))
+        sec.set_xlabel("shield", fontsize=9)
+    else:
+        sec = ax.secondary_yaxis("right", functions=(fwd, back))
+        sec.set_ylabel("shield")
+    from matplotlib.ticker import MaxNLocator
+
+    (sec.xaxis if which == "x" else sec.yaxis).set_major_locator(
+        MaxNLocator(nbins=8, integer=True))
 
 
 def _windows(revs: Revolutions, roles: RevolutionRoles, event: ReportEvent | None,
@@ -86,18 +133,42 @@ def _windows(revs: Revolutions, roles: RevolutionRoles, event: ReportEvent | Non
             f"{event.extra['contact']} contact ({during.size} rev.)")
 
 
+def angle_revolutions(revs: Revolutions, roles: RevolutionRoles, event: ReportEvent | None,
+                      n_revs: int = 40) -> int:
+    """How many reference revolutions :func:`angle_figure` averages (for its caption)."""
+    return int(_windows(revs, roles, event, n_revs)[0].size)
+
+
+def _not_enough(title: str, text: str) -> bytes:
+    """A figure that says why it has nothing to show, rather than empty panels."""
+    plt = _plt()
+    with plt.rc_context(_RC):
+        fig, ax = plt.subplots(figsize=(9.5, 1.8))
+        ax.set_axis_off()
+        ax.set_title(title)
+        ax.text(0.5, 0.45, text, ha="center", va="center", fontsize=11, wrap=True,
+                transform=ax.transAxes)
+        return _png(fig)
+
+
 def angle_figure(est: Estimate, revs: Revolutions, roles: RevolutionRoles,
                  event: ReportEvent | None, *, n_revs: int = 40) -> bytes:
     """Forces of one drum against its angle over up to ``n_revs`` revolutions.
 
     Grey: single revolutions of the reference window; black: their synchronous average;
-    coloured: the average after a lost pick, or during an out-of-seam episode.
+    coloured: the average after a lost pick, or during an out-of-seam episode. With
+    fewer than :data:`MIN_ANGLE_REVS` reference revolutions it says so instead.
     """
     plt = _plt()
     drum = revs.drum
     names = FORCES_OF[drum]
     theta = est.theta_left if drum == "left" else est.theta_right
     ref, cmp_, ref_label, cmp_label = _windows(revs, roles, event, n_revs)
+    if ref.size < MIN_ANGLE_REVS:
+        return _not_enough(f"{drum.capitalize()} drum: forces against drum angle",
+                           f"Not enough steady revolutions to draw: {ref.size} "
+                           f"(at least {MIN_ANGLE_REVS} needed; steady = full web, working "
+                           "speed, steady torque).")
     colour_cmp = (PICK_COLOUR if event is None or event.kind == "pick_failure"
                   else CONTACT_COLOURS[str(event.extra["contact"])])
     bins = np.linspace(0.0, 2.0 * math.pi, 73)
@@ -150,12 +221,12 @@ def _smooth(x: NDArray[np.float64], n: int) -> NDArray[np.float64]:
         return np.where(den > 0, num / den, np.nan)
 
 
-def _event_lanes(ax: Any, events: Sequence[ReportEvent], where: str, t0_ns: int = 0,
-                 div: float = 1.0) -> None:
+def _event_lanes(ax: Any, events: Sequence[ReportEvent], where: str,
+                 origin_m: float = 0.0) -> None:
     """One lane per drum: out-of-seam episodes as bars, lost picks as triangles.
 
-    ``where`` is ``"face"`` (x = face position) or ``"time"`` (x = time from ``t0_ns``
-    in units of ``div`` seconds). Labels of events close together are staggered.
+    ``where`` is ``"face"`` (x = odometry plus ``origin_m``) or ``"time"`` (x = date
+    number, :func:`_dates`). Labels of events close together are staggered.
     """
     lanes = {"left": 1.0, "right": 0.0}
     last_label: dict[str, float] = {}
@@ -165,12 +236,12 @@ def _event_lanes(ax: Any, events: Sequence[ReportEvent], where: str, t0_ns: int 
     for e in sorted(events, key=lambda e: e.start_time_ns):
         y = lanes[e.drum]
         if where == "face":
-            a = e.face_start_m
-            b = e.face_end_m if e.face_end_m is not None else e.face_start_m
+            a = e.face_start_m + origin_m
+            b = (e.face_end_m if e.face_end_m is not None else e.face_start_m) + origin_m
         else:
-            a = (e.start_time_ns - t0_ns) * 1e-9 / div
+            a = float(_dates(e.start_time_ns))
             end = e.end_time_ns if e.end_time_ns is not None else e.start_time_ns
-            b = (end - t0_ns) * 1e-9 / div
+            b = float(_dates(end))
         lo, hi = min(a, b), max(a, b)
         if e.kind == "out_of_seam":
             ax.barh(y, max(hi - lo, near * 0.05), left=lo, height=0.5,
@@ -188,9 +259,15 @@ def _event_lanes(ax: Any, events: Sequence[ReportEvent], where: str, t0_ns: int 
 
 def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
                 rstats: dict[str, RevolutionStats], passes: Sequence[Pass],
-                events: Sequence[ReportEvent]) -> bytes:
-    """Torque, vertical force and specific energy along the face, events marked."""
+                events: Sequence[ReportEvent], frame: FaceFrame | None = None) -> bytes:
+    """Torque, vertical force and specific energy along the face, events marked.
+
+    x: metres from the maingate, shield numbers on top (odometry when the origin is
+    unknown).
+    """
     plt = _plt()
+    frame = frame or FaceFrame(0.0, "none", 1.75, 1)
+    o = frame.origin_m
     with plt.rc_context(_RC):
         fig, axes_all = plt.subplots(4, 1, figsize=(10, 9.5), sharex=True,
                                      gridspec_kw={"height_ratios": [0.7, 2, 2, 2]})
@@ -204,7 +281,7 @@ def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
                     continue
                 ls = styles[p.index % len(styles)]
                 lab = f"{d} drum, pass {p.index + 1} ({'lead' if p.leading == d else 'trail'})"
-                x = r.face_m[m]
+                x = r.face_m[m] + o
                 axes[0].plot(x, _smooth(np.abs(r.mean["T_c"][m]) / 1e3, 5), ls,
                              color=DRUM_COLOURS[d], lw=1.0, label=lab)
                 axes[1].plot(x, _smooth(r.mean["F_y"][m] / 1e3, 5), ls, color=DRUM_COLOURS[d],
@@ -215,16 +292,18 @@ def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
             for ax in axes:
                 if e.kind == "out_of_seam":
                     f1 = e.face_end_m if e.face_end_m is not None else e.face_start_m
-                    ax.axvspan(min(e.face_start_m, f1), max(e.face_start_m, f1), alpha=0.18,
-                               color=CONTACT_COLOURS[str(e.extra["contact"])], lw=0)
+                    ax.axvspan(min(e.face_start_m, f1) + o, max(e.face_start_m, f1) + o,
+                               alpha=0.18, color=CONTACT_COLOURS[str(e.extra["contact"])],
+                               lw=0)
                 else:
-                    ax.axvline(e.face_start_m, color=PICK_COLOUR, lw=1.0, ls="-")
-        _event_lanes(lane_ax, events, "face")
+                    ax.axvline(e.face_start_m + o, color=PICK_COLOUR, lw=1.0, ls="-")
+        _event_lanes(lane_ax, events, "face", o)
+        _shield_axis(lane_ax, frame)
         lane_ax.set_title("Loads along the face (5-revolution means) with the events", pad=8)
         axes[0].set_ylabel("|T_c| mean per rev. [kN m]")
         axes[1].set_ylabel("F_y mean per rev. [kN]")
         axes[2].set_ylabel("specific energy [MJ/m^3]")
-        axes[2].set_xlabel("machine position along the face (odometry) [m]")
+        axes[2].set_xlabel(frame.axis_label())
         handles, labels = axes[0].get_legend_handles_labels()
         from matplotlib.lines import Line2D
         from matplotlib.patches import Patch
@@ -242,38 +321,43 @@ def face_figure(revs: dict[str, Revolutions], roles: dict[str, RevolutionRoles],
 
 def timeline_figure(t_ns: NDArray[np.int64], face_m: NDArray[np.float64],
                     passes: Sequence[Pass], events: Sequence[ReportEvent],
-                    windows: Sequence[TimeWindow] = ()) -> bytes:
+                    windows: Sequence[TimeWindow] = (), frame: FaceFrame | None = None,
+                    tz: Any = None) -> bytes:
     """The shift: face position against time, passes and the events of each drum.
 
     ``windows``: stretches the estimate flagged (sensor dropouts: prediction only;
-    divergence), hatched on both panels.
+    divergence), hatched on both panels. Time is dated, in ``tz`` (UTC without it);
+    position in metres from the maingate with the shields on the right.
     """
+    import datetime as _dt
+
     plt = _plt()
-    t0 = int(t_ns[0])
-    span = (int(t_ns[-1]) - t0) * 1e-9
-    div, unit = _minutes_or_hours(span)
+    frame = frame or FaceFrame(0.0, "none", 1.75, 1)
+    tz = tz or _dt.UTC
+    o = frame.origin_m
     step = max(1, t_ns.shape[0] // 4000)
     with plt.rc_context(_RC):
         fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(10, 5.8), sharex=True,
                                        gridspec_kw={"height_ratios": [2, 1.2]})
-        ts = (t_ns[::step] - t0) * 1e-9 / div
-        ax0.plot(ts, face_m[::step], color="0.2", lw=1.0, label="face position")
+        ts = _dates(t_ns[::step])
+        ax0.plot(ts, face_m[::step] + o, color="0.2", lw=1.0, label="face position")
         for p in passes:
-            a, b = (p.start_ns - t0) * 1e-9 / div, (p.end_ns - t0) * 1e-9 / div
+            a, b = float(_dates(p.start_ns)), float(_dates(p.end_ns))
             ax0.axvspan(a, b, color=DRUM_COLOURS[p.leading], alpha=0.06, lw=0)
-            ax0.text(0.5 * (a + b), ax0.get_ylim()[1] if False else float(np.nanmax(face_m)),
+            ax0.text(0.5 * (a + b), float(np.nanmax(face_m)) + o,
                      f"pass {p.index + 1}\n{p.leading} leads", ha="center", va="top",
                      fontsize=8, color="0.3")
-        ax0.set_ylabel("face position (odometry) [m]")
+        ax0.set_ylabel(frame.axis_label().replace("machine position ", "machine\n"))
+        _shield_axis(ax0, frame, "y")
         ax1.set_xlim(ax0.get_xlim())
-        _event_lanes(ax1, events, "time", t0, div)
+        _event_lanes(ax1, events, "time")
         flagged = {w.what for w in windows}
         for w in windows:
-            a, b = (w.start_ns - t0) * 1e-9 / div, (w.end_ns - t0) * 1e-9 / div
+            a, b = float(_dates(w.start_ns)), float(_dates(w.end_ns))
             for ax in (ax0, ax1):
                 ax.axvspan(a, b, facecolor="none", edgecolor=WINDOW_COLOURS[w.what],
                            hatch="////", lw=0.8, zorder=0.5)
-        ax1.set_xlabel(f"time from the start of the log [{unit}]")
+        _time_axis(ax1, tz)
         from matplotlib.lines import Line2D
         from matplotlib.patches import Patch
 
@@ -322,16 +406,16 @@ def spectrum_figure(revs: Revolutions, roles: RevolutionRoles, event: ReportEven
 
 
 def evidence_figure(revs: dict[str, Revolutions], det: Detections, on_score: float,
-                    t0_ns: int) -> bytes:
-    """Imbalance and out-of-seam score of each drum against time, events marked."""
+                    tz: Any = None) -> bytes:
+    """Imbalance and out-of-seam score of each drum against dated time, events marked."""
+    import datetime as _dt
+
     plt = _plt()
-    span = max((float(r.t_end_ns[-1] - t0_ns) * 1e-9 for r in revs.values() if r.n),
-               default=1.0)
-    div, unit = _minutes_or_hours(span)
+    tz = tz or _dt.UTC
     with plt.rc_context(_RC):
         fig, axes = plt.subplots(2, 1, figsize=(10, 6.2), sharex=True)
         for d, r in revs.items():
-            t = (r.t_mid_ns - t0_ns) * 1e-9 / div
+            t = _dates(r.t_mid_ns)
             z = det.imbalance[d]
             m = det.pick_usable[d] & np.isfinite(z)
             axes[0].plot(t[m], _smooth(np.abs(z[m]) * 100.0, 9), ".", ms=1.5,
@@ -345,12 +429,12 @@ def evidence_figure(revs: dict[str, Revolutions], det: Detections, on_score: flo
             ss = np.insert(ss, br, np.nan)
             axes[1].plot(ts, ss, lw=0.7, color=DRUM_COLOURS[d], label=f"{d} drum")
         for e in det.events:
-            a = (e.start_time_ns - t0_ns) * 1e-9 / div
+            a = float(_dates(e.start_time_ns))
             if e.kind == "pick_failure":
                 axes[0].axvline(a, color=PICK_COLOUR, lw=1.0)
             else:
                 end = e.end_time_ns if e.end_time_ns is not None else e.start_time_ns
-                axes[1].axvspan(a, (end - t0_ns) * 1e-9 / div, alpha=0.2,
+                axes[1].axvspan(a, float(_dates(end)), alpha=0.2,
                                 color=CONTACT_COLOURS[str(e.extra["contact"])], lw=0)
         axes[0].set_ylabel("imbalance |z| (9-rev. mean)\n[% of the web]")
         axes[0].axhline(100.0 / 16.0, color="0.5", ls=":", lw=1.0)
@@ -369,6 +453,6 @@ def evidence_figure(revs: dict[str, Revolutions], det: Detections, on_score: flo
                      transform=axes[1].get_yaxis_transform())
         axes[1].set_ylabel("out-of-seam score\n[baseline scale units]")
         axes[1].set_yscale("symlog", linthresh=10.0)
-        axes[1].set_xlabel(f"time from the start of the log [{unit}]")
+        _time_axis(axes[1], tz)
         fig.tight_layout()
         return _png(fig)

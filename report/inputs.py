@@ -9,6 +9,7 @@ scores itself against (``shearer.truth`` metadata, never read by a detector).
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,7 +57,12 @@ class LogExtras:
     path: Path
     arms: ArmSignals | None
     truth_events: list[dict[str, Any]] | None
-    scenario: dict[str, str] = field(default_factory=dict)
+    scenario: dict[str, Any] = field(default_factory=dict)
+    #: the log's position system (``/face_position``): times [ns] and metres from the
+    #: maingate; None when the log has only odometry
+    maingate: tuple[NDArray[np.int64], NDArray[np.float64]] | None = None
+    #: the log's odometry (``/haulage`` ``face_position_m``) at the same clock
+    odometry: tuple[NDArray[np.int64], NDArray[np.float64]] | None = None
 
 
 def read_estimate(path: Path) -> Estimate:
@@ -154,6 +160,8 @@ def read_log_extras(path: Path) -> LogExtras:
                                   np.asarray(inc["pitch_rad"], dtype=float))
         except (ChannelNotFoundError, FieldMissingError):
             arms = None
+        maingate = _series(reader, "/face_position", "maingate_distance_m")
+        odometry = _series(reader, "/haulage", "face_position_m")
         meta = reader.metadata
     truth: list[dict[str, Any]] | None = None
     raw = meta.get("shearer.truth", {}).get("events")
@@ -164,4 +172,40 @@ def read_log_extras(path: Path) -> LogExtras:
             raise ReportInputError(f"{path}: shearer.truth events are not JSON ({err})") from err
         if isinstance(parsed, list):
             truth = [e for e in parsed if isinstance(e, dict)]
-    return LogExtras(path, arms, truth, dict(meta.get("shearer.scenario", {})))
+    return LogExtras(path, arms, truth, typed_metadata(meta.get("shearer.scenario", {})),
+                     maingate, odometry)
+
+
+def _series(reader: Any, topic: str, name: str) -> tuple[NDArray[np.int64],
+                                                          NDArray[np.float64]] | None:
+    from formats.errors import ChannelNotFoundError, FieldMissingError
+
+    try:
+        cols = reader.read_columns(topic, [name])
+    except (ChannelNotFoundError, FieldMissingError):
+        return None
+    if len(cols.log_time_ns) < 1:
+        return None
+    return (np.asarray(cols.log_time_ns, dtype=np.int64),
+            np.asarray(cols[name], dtype=np.float64))
+
+
+_INT = re.compile(r"^[+-]?\d+$")
+_FLOAT = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
+
+
+def typed_metadata(raw: dict[str, str]) -> dict[str, Any]:
+    """MCAP metadata (strings only) with its numbers as numbers.
+
+    ``"7"`` becomes 7 and ``"180.0"`` 180.0; everything else (names, ISO times) stays a
+    string. ``name`` is always a string, whatever it looks like.
+    """
+    out: dict[str, Any] = {}
+    for k, v in raw.items():
+        if k != "name" and _INT.match(v):
+            out[k] = int(v)
+        elif k != "name" and _FLOAT.match(v):
+            out[k] = float(v)
+        else:
+            out[k] = v
+    return out

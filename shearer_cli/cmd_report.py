@@ -25,6 +25,14 @@ def _kinds(value: str | None) -> str | None:
     return value
 
 
+def _schema(value: bool) -> None:
+    if value:
+        from report.schema import schema_text
+
+        typer.echo(schema_text(), nl=False)
+        raise typer.Exit(0)
+
+
 @app.command("report")
 def report(
     input_path: Annotated[Path, typer.Argument(
@@ -51,8 +59,23 @@ def report(
         "--params", dir_okay=False, show_default=False,
         help="Machine parameter file (TOML); the built-in defaults without it.")] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace existing outputs.")] = False,
+    tz: Annotated[str | None, typer.Option(
+        "--tz", metavar="ZONE", show_default=False,
+        help="Time zone of the tables, plots and the JSON's ISO times: an IANA name "
+        "(Australia/Brisbane) or UTC; default: this machine's local zone.")] = None,
+    face_origin: Annotated[str | None, typer.Option(
+        "--face-origin", metavar="METRES|shield:N", show_default=False,
+        help="Where the machine was at the log's start, for a log with only odometry: "
+        "metres from the maingate, or shield:N. Default: the log's position system.")
+    ] = None,
+    timings: Annotated[bool, typer.Option(
+        "--timings", help="Add wall-clock times (timing_s) to report.json; without it the "
+        "same input gives the same bytes.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q",
                                         help="No progress bar, no summary.")] = False,
+    _schema_flag: Annotated[bool, typer.Option(
+        "--schema", callback=_schema, is_eager=True, expose_value=False,
+        help="Print report.json's JSON Schema (draft 2020-12) and exit.")] = False,
 ) -> None:
     """Report force statistics, lost picks and out-of-seam cutting of a shift.
 
@@ -67,7 +90,8 @@ def report(
     target = out_dir if out_dir is not None else Path.cwd() / f"{stem}.report"
     with library_errors():
         options = ReportOptions(out_dir=target, log=log, params_path=params, overwrite=force,
-                                fail_on=kinds)
+                                fail_on=kinds, tz=tz, face_origin=face_origin,
+                                timings=timings)
         is_log = input_path.suffix.lower() == ".mcap"
         with progress("estimate", 1.0, quiet=quiet or json_out or not is_log) as bar:
             result = make_report(input_path, options, progress=bar)
@@ -97,6 +121,10 @@ def _print_summary(doc: dict[str, object], where: Path) -> None:
     summary = doc["summary"]
     assert isinstance(summary, dict)
     console.print(f"[bold]{escape(str(summary['verdict']))}[/bold]")
+    inp = doc["input"]
+    assert isinstance(inp, dict)
+    console.print(escape(f"Times in {inp['time_zone']}. {inp['face_frame']['description']}"),
+                  highlight=False)
     table = Table(show_header=True, header_style="bold")
     for col in ("", "left drum", "right drum"):
         table.add_column(col)
@@ -107,7 +135,7 @@ def _print_summary(doc: dict[str, object], where: Path) -> None:
     if rows:
         ev = Table(show_header=True, header_style="bold")
         for col in ("kind", "drum", "start", "end", "face", "detail", "conf."):
-            ev.add_column(col)
+            ev.add_column(col, no_wrap=col in ("start", "end"))
         for row in rows[:20]:
             ev.add_row(*(escape(c) for c in row))
         console.print(ev)

@@ -59,7 +59,7 @@ def simulate_cmd(
         Path, typer.Option("-o", "--output", metavar="PATH", help="Log to write (.mcap).")
     ] = Path("shift.mcap"),
     force: Annotated[bool, typer.Option("--force", help="Replace an existing log.")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     if seed < 0:
         fail(f"--seed must be >= 0, got {seed}", ExitCode.USAGE)

@@ -83,7 +83,7 @@ def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.Path
     # The same draw the engine makes from the seed: this machine's true gains.
     gains = true_strain_gains(params, streams.gains)
     rng = streams.noise
-    specs = channel_specs(params, gains)
+    specs = channel_specs(params, gains, scenario.x0_m)
     renames = {s.topic: _field_case(s.msgtype) for s in specs}
     with LogWriter(path, overwrite=overwrite) as w:
         channels = [(s, w.add_channel(s.topic, s.msgtype, frame_id=s.frame_id)) for s in specs]

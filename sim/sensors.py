@@ -68,8 +68,13 @@ def _period(rate_hz: float, step_s: float, what: str) -> int:
     return period
 
 
-def channel_specs(params: ShearerParams, gains: np.ndarray) -> tuple[ChannelSpec, ...]:
-    """The logged channels (data.md) for a machine with true strain gains ``gains``."""
+def channel_specs(params: ShearerParams, gains: np.ndarray,
+                  origin_m: float = 0.0) -> tuple[ChannelSpec, ...]:
+    """The logged channels (data.md) for a machine with true strain gains ``gains``.
+
+    ``origin_m``: the chassis' distance from the maingate where the log starts (the
+    scenario's start), to which the position system references the odometry.
+    """
     sn = params.sensors
     dt = params.simulation.step
     gyro_sd, accel_sd = sn.gyro_sd, sn.accel_sd
@@ -111,6 +116,15 @@ def channel_specs(params: ShearerParams, gains: np.ndarray) -> tuple[ChannelSpec
             "force_right_n": _c(rec, "F_hr") + rng.normal(0.0, sn.haulage_force_sd, m),
             "face_position_m": _c(rec, "odometry"),
         }
+
+    def position(rec: np.ndarray, _rng: np.random.Generator) -> Columns:
+        # A shearer position system as shield control reads it: the haulage odometry
+        # (with its slip) referenced to the maingate at the start, and the shield number
+        # that distance falls in. No noise of its own: it is the odometry, quantised.
+        dist = _c(rec, "odometry") + origin_m
+        shield = np.clip(np.floor(dist / params.seam.shield_pitch) + 1, 1,
+                         params.seam.shields)
+        return {"maingate_distance_m": dist, "shield": shield.astype(np.uint16)}
 
     def cutter(rec: np.ndarray, rng: np.random.Generator) -> Columns:
         m = rec.shape[0]
@@ -172,6 +186,8 @@ def channel_specs(params: ShearerParams, gains: np.ndarray) -> tuple[ChannelSpec
                     _period(sn.ins_rate, dt, "INS"), 5, ins),
         ChannelSpec("/haulage", "shearer_msgs/msg/Haulage", "haulage",
                     _period(sn.haulage_rate, dt, "haulage"), 3, haulage),
+        ChannelSpec("/face_position", "shearer_msgs/msg/FacePosition", "face",
+                    _period(sn.position_rate, dt, "position"), 3, position),
         ChannelSpec("/cutter", "shearer_msgs/msg/Cutter", "cutter",
                     _period(sn.cutter_rate, dt, "cutter"), 7, cutter),
         ChannelSpec("/hydraulics", "shearer_msgs/msg/Hydraulics", "hydraulics",

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from model.params import ShearerParams
+from report import ReportOptions, make_report
 from sim import simulate
 from tests.report.helpers import estimate_from_truth
 
@@ -42,3 +44,12 @@ def plain_log(tmp_path_factory: pytest.TempPathFactory, params: ShearerParams) -
 def plain_estimate(tmp_path_factory: pytest.TempPathFactory, plain_log: Path) -> Path:
     out = tmp_path_factory.mktemp("est") / "plain.estimate.parquet"
     return estimate_from_truth(plain_log, out, np.random.default_rng(PLAIN_SEED))
+
+
+@pytest.fixture(scope="session")
+def demo_report(tmp_path_factory: pytest.TempPathFactory, demo_estimate: Path,
+                demo_log: Path) -> tuple[Path, dict[str, Any]]:
+    """The demo's report (UTC, origin from the log's position system if it has one)."""
+    out = tmp_path_factory.mktemp("report")
+    res = make_report(demo_estimate, ReportOptions(out_dir=out, log=demo_log, tz="UTC"))
+    return out, res.document

@@ -24,7 +24,7 @@ def short_demo(tmp_path_factory: pytest.TempPathFactory, params: ShearerParams) 
 def test_report_of_a_log(short_demo: Path, tmp_path: Path) -> None:
     out = tmp_path / "rep"
     r = CliRunner().invoke(app, ["report", str(short_demo), "--out-dir", str(out), "--json",
-                                 "--fail-on", "pick_failure"])
+                                 "--fail-on", "pick_failure", "--timings"])
     assert r.exit_code == 1, r.output       # the lost pick was found
     doc = json.loads(r.stdout)
     assert (out / "estimate.parquet").exists() and (out / "estimate.mcap").exists()

@@ -7,6 +7,7 @@ estimator itself.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -19,19 +20,12 @@ import pytest
 from typer.testing import CliRunner
 
 from report import ReportOptions, build, make_report
+from report.document import data_uri
 from shearer_cli.main import app
 
 PNG = b"\x89PNG\r\n\x1a\n"
 EVENT_KEYS = {"kind", "drum", "start_time_ns", "end_time_ns", "face_start_m", "face_end_m",
               "confidence"}
-
-
-@pytest.fixture(scope="module")
-def demo_report(tmp_path_factory: pytest.TempPathFactory, demo_estimate: Path,
-                demo_log: Path) -> tuple[Path, dict[str, Any]]:
-    out = tmp_path_factory.mktemp("report")
-    res = make_report(demo_estimate, ReportOptions(out_dir=out, log=demo_log))
-    return out, res.document
 
 
 def test_demo_events_are_found(demo_report: tuple[Path, dict[str, Any]]) -> None:
@@ -103,8 +97,8 @@ def test_outputs_written(demo_report: tuple[Path, dict[str, Any]]) -> None:
     for f in figs:
         assert (out / "figures" / f).read_bytes()[:8] == PNG
     page = (out / "report.html").read_text()
-    for f in figs:
-        assert f"figures/{f}" in page
+    for f in figs:  # each figure inside the page, as the PNG written beside it
+        assert data_uri((out / "figures" / f).read_bytes()) in page
     table = pq.read_table(out / "revolutions.parquet")
     assert {"drum", "t_start_ns", "T_c_mean", "T_c_order1_amplitude", "specific_energy_j_m3",
             "imbalance_share", "out_of_seam_score"} <= set(table.column_names)
@@ -119,7 +113,7 @@ def test_detection_never_reads_the_truth(demo_estimate: Path, demo_log: Path,
 
     def without_truth(path: Path) -> Any:
         ex = real(path)
-        return type(ex)(ex.path, ex.arms, None, ex.scenario)
+        return dataclasses.replace(ex, truth_events=None)
 
     monkeypatch.setattr(build, "read_log_extras", without_truth)
     res = make_report(demo_estimate, ReportOptions(out_dir=tmp_path, log=demo_log,
