@@ -62,9 +62,8 @@ def field_rows() -> list[tuple[str, str, str]]:
         if isinstance(extra, dict) and ("properties" in extra or "description" in extra):
             walk(extra, f"{path}.*")
         items = node.get("items")
-        if isinstance(items, dict):
-            if "$ref" in items or "properties" in items:
-                walk(items, f"{path}[]")
+        if isinstance(items, dict) and ("$ref" in items or "properties" in items):
+            walk(items, f"{path}[]")
         for branch in node.get("oneOf", []):
             if "properties" in branch:
                 walk(branch, path)

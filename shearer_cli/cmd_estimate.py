@@ -95,8 +95,16 @@ def _report(log: Path, result: EstimateResult, *, quiet: bool) -> None:
     lines = [] if result.times is None else result.times.describe()
     for line in lines:
         warn(f"{log}: {line}")
-    for topic, n in result.gated.items():
-        warn(f"{log}: {topic}: {n} updates rejected as outliers (innovation gate)")
+    routine, odd = _gated_shares(result)
+    for topic, n, share in odd:
+        warn(f"{log}: {topic}: {n} updates rejected as outliers (innovation gate, "
+             f"{100 * share:.1f} % of its updates)")
+    if routine and not quiet:
+        n = sum(c for _, c, _ in routine)
+        top = max(s for _, _, s in routine)
+        typer.echo(f"innovation gate: {n} updates rejected on {len(routine)} channel(s), at "
+                   f"most {100 * top:.2f} % of a channel's (routine, below "
+                   f"{100 * ROUTINE_GATED_SHARE:.0f} %)", err=True)
     if result.gap_steps:
         warn(f"{log}: {result.gap_steps} steps without measurements (prediction only, "
              "flagged in the output column 'gap')")
@@ -125,6 +133,28 @@ def _report(log: Path, result: EstimateResult, *, quiet: bool) -> None:
         code = ExitCode.DIVERGED
     if code != ExitCode.OK:
         raise typer.Exit(int(code))
+
+
+#: Innovation-gate rejections below this share of a channel's samples are routine (the
+#: filter's transients at start-up, sump-in and turnarounds): one summary line, no
+#: warning. Clean simulated logs reject at most 0.2 % of a channel's updates (plain-coal
+#: 60 s: 10 of 6000 on /haulage); a share above 1 % points at the sensor.
+ROUTINE_GATED_SHARE = 0.01
+
+
+def _gated_shares(result: EstimateResult) -> tuple[list[tuple[str, int, float]],
+                                                    list[tuple[str, int, float]]]:
+    """Gated counts per channel, split into routine and worth a warning (share of samples).
+
+    Without the channels' sample counts every count is worth a warning.
+    """
+    routine: list[tuple[str, int, float]] = []
+    odd: list[tuple[str, int, float]] = []
+    for topic, n in result.gated.items():
+        ch = None if result.times is None else result.times.channels.get(topic)
+        share = n / ch.samples if ch is not None and ch.samples else 1.0
+        (routine if share < ROUTINE_GATED_SHARE else odd).append((topic, n, share))
+    return routine, odd
 
 
 def _channel_ends(result: EstimateResult, t_ref: int) -> str:

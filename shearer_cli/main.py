@@ -19,6 +19,7 @@ except ImportError:  # pragma: no cover - older typer
 
 from . import __version__
 
+
 class ShearerGroup(TyperGroup):
     """The command group, with usage errors as one line: ``shearer: error: ...``, exit 2.
 
