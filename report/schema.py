@@ -17,7 +17,7 @@ SCHEMA_FILE = "report.schema.json"
 
 def schema_text() -> str:
     """The schema as shipped (UTF-8 JSON text)."""
-    return resources.files("report").joinpath(SCHEMA_FILE).read_text(encoding="utf-8")
+    return str(resources.files("report").joinpath(SCHEMA_FILE).read_text(encoding="utf-8"))
 
 
 def schema() -> dict[str, Any]:
