@@ -28,7 +28,7 @@ def schema() -> dict[str, Any]:
 
 def _type_of(node: dict[str, Any]) -> str:
     if "$ref" in node:
-        return "see `" + node["$ref"].rsplit("/", 1)[-1] + "`"
+        return "see `" + str(node["$ref"]).rsplit("/", 1)[-1] + "`"
     if "const" in node:
         return json.dumps(node["const"])
     if "enum" in node:
