@@ -2,7 +2,8 @@
 
 The texts are those of ``rcl_interfaces`` (``builtin_interfaces``) and
 ``common_interfaces`` (``std_msgs``, ``geometry_msgs``, ``sensor_msgs``) as installed
-in a ROS 2 share directory, which is what rosbag2 embeds in a schema. Keep them
+in a ROS 2 share directory, which is what rosbag2 embeds in a schema, and Foxglove's
+``foxglove_msgs/msg/Log`` as its schemas repository publishes it. Keep them
 byte-identical to upstream: viewers and converters may compare schema texts.
 """
 
@@ -85,6 +86,37 @@ geometry_msgs/Vector3 linear_acceleration
 float64[9] linear_acceleration_covariance # Row major x, y z
 """
 
+# Foxglove's published ROS 2 schema for log messages (foxglove/schemas, ros2/Log.msg):
+# Foxglove shows a foxglove_msgs/msg/Log topic in its Log panel, on the log's timeline.
+_FOXGLOVE_LOG = """\
+# Generated from Log by @foxglove/message-schemas
+
+# Timestamp of log message
+builtin_interfaces/Time timestamp
+
+uint8 UNKNOWN=0
+uint8 DEBUG=1
+uint8 INFO=2
+uint8 WARNING=3
+uint8 ERROR=4
+uint8 FATAL=5
+
+# Log level
+uint8 level
+
+# Log message
+string message
+
+# Process or node name
+string name
+
+# Filename
+string file
+
+# Line number in the file
+uint32 line
+"""
+
 #: Full type name (``pkg/msg/Type``) -> exact ``.msg`` text.
 STANDARD_MSGS: dict[str, str] = {
     "builtin_interfaces/msg/Time": _TIME,
@@ -92,4 +124,5 @@ STANDARD_MSGS: dict[str, str] = {
     "geometry_msgs/msg/Vector3": _VECTOR3,
     "geometry_msgs/msg/Quaternion": _QUATERNION,
     "sensor_msgs/msg/Imu": _IMU,
+    "foxglove_msgs/msg/Log": _FOXGLOVE_LOG,
 }

@@ -104,7 +104,8 @@ class ReportResult:
 
 def output_paths(out_dir: Path) -> list[Path]:
     """The files the report writes whatever it finds (figures besides)."""
-    return [out_dir / "report.json", out_dir / "report.html", out_dir / "revolutions.parquet"]
+    return [out_dir / "report.json", out_dir / "report.html", out_dir / "revolutions.parquet",
+            out_dir / "events.mcap"]
 
 
 def _check_outputs(out_dir: Path, overwrite: bool) -> None:
@@ -391,6 +392,10 @@ def make_report(input_path: Path, options: ReportOptions, *,
     _write(out_dir / "revolutions.parquet",
            _revolution_table(revs, roles, rstats, det, frame, _parquet_metadata(doc)),
            options.overwrite)
+    from .events_mcap import write_events_mcap
+
+    write_events_mcap(out_dir / "events.mcap", doc, est.t_ns, _force_columns(est),
+                      overwrite=options.overwrite)
     if options.timings:
         doc["timing_s"] = {"estimate": round(est_wall, 2),
                            "analysis": round(t_fig - t_read, 2),
@@ -419,6 +424,25 @@ def _remove_stale(figs: Path, keep: set[str]) -> None:
         for p in figs.glob(pattern):
             if p.name not in keep:
                 p.unlink(missing_ok=True)
+
+
+def _force_columns(est: Estimate) -> dict[str, Any]:
+    """The estimate's forces and, where it has them, their sigmas, ``nis`` and ``gap``."""
+    import pyarrow.parquet as pq
+
+    cols: dict[str, Any] = dict(est.forces)
+    cols["gap"] = est.gap.astype(float)
+    try:
+        names = set(pq.ParquetFile(est.path).schema_arrow.names)
+        extra = [c for c in (*(f"sigma_{f}" for f in FORCE_NAMES), "nis") if c in names]
+        if extra:
+            table = pq.read_table(est.path, columns=extra)
+            for c in extra:
+                cols[c] = np.asarray(table.column(c).to_numpy(zero_copy_only=False),
+                                     dtype=float)
+    except (OSError, ValueError):
+        pass  # the forces alone: the sigmas stay NaN in events.mcap
+    return cols
 
 
 def report_json(doc: dict[str, Any]) -> str:

@@ -61,3 +61,40 @@ def test_estimate_output_decodes_in_foxglove(checker: Path, tmp_path: Path,
     result = check(checker, res.mcap)
     assert result["bad"] == []
     assert result["topics"]["/estimate/forces"] == res.n_steps
+
+
+def test_report_events_decode_in_foxglove(checker: Path, tmp_path: Path) -> None:
+    """events.mcap: the events as foxglove_msgs/msg/Log, the forces beside them."""
+    import numpy as np
+
+    from report.events_mcap import FORCE_RATE_HZ, write_events_mcap
+
+    t0 = 1_767_592_800 * 10**9
+    t = t0 + 20_000_000 * np.arange(1000, dtype=np.int64)       # 20 s at 50 Hz
+    forces = {f: np.full(t.size, 1e3 * (k + 1)) for k, f in enumerate(
+        ("F_nl", "F_nr", "F_xl", "F_xr", "F_yl", "F_yr", "T_cl", "T_cr"))}
+    base = {"start_time_ns": t0 + 5 * 10**9, "start_time": "2026-01-05T06:00:05.000+00:00",
+            "face_start_m": 4.9, "maingate_start_m": 104.9, "shield_start": 60,
+            "confidence": 0.99, "drum": "right"}
+    doc = {"input": {"time_zone": "UTC", "face_frame": {"source": "log"}, "estimate": "e",
+                     "log": None},
+           "summary": {"verdict": "Found 1 lost pick and 1 out-of-seam episode."},
+           "events": [
+               {**base, "kind": "pick_failure", "end_time_ns": None, "face_end_m": None,
+                "maingate_end_m": None, "shield_end": None, "pick_index": 12,
+                "pick_angle_rad": 1.16, "pick_index_probability": 0.4},
+               {**base, "kind": "out_of_seam", "start_time_ns": t0 + 9 * 10**9,
+                "end_time_ns": t0 + 15 * 10**9, "face_end_m": 7.0, "maingate_end_m": 107.0,
+                "shield_end": 62, "contact": "roof", "severity": 0.2}]}
+    out = tmp_path / "events.mcap"
+    write_events_mcap(out, doc, t, forces, overwrite=False)
+    result = check(checker, out)
+    assert result["bad"] == []
+    assert result["topics"]["/report/events"] == 3          # two starts, one end
+    assert result["topics"]["/report/forces"] == int(20 * FORCE_RATE_HZ)
+    logs = result["logs"]
+    assert [x["level"] for x in logs] == [3, 3, 2]           # WARNING, WARNING, INFO
+    assert "lost pick 12" in logs[0]["message"] and "104.9 m (shield 60)" in logs[0]["message"]
+    assert "roof contact" in logs[1]["message"] and "shields 60-62" in logs[1]["message"]
+    assert logs[0]["sec"] * 10**9 + logs[0]["nanosec"] == t0 + 5 * 10**9
+    assert int(logs[0]["log_time"]) == t0 + 5 * 10**9

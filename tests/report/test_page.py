@@ -304,3 +304,35 @@ def test_docs_describe_every_field() -> None:
     docs = (Path(__file__).parents[2] / "docs" / "report.md").read_text(encoding="utf-8")
     assert field_table() in docs      # docs/report.md carries the schema's own table
     assert all(text for _, _, text in field_rows() if not _.endswith("[]"))
+
+
+def test_events_mcap_and_the_foxglove_layout(demo_report: tuple[Path, dict[str, Any]],
+                                             demo_log: Path) -> None:
+    from formats import LogReader
+    from formats.msgdefs import default_registry
+
+    out, doc = demo_report
+    with LogReader(out / "events.mcap") as r:
+        ev = r.read_columns("/report/events", ["level", "message"])
+        assert next(iter(ev.log_time_ns)) == doc["events"][0]["start_time_ns"]
+        n_ends = sum(1 for e in doc["events"] if e["end_time_ns"] is not None)
+        assert len(ev.log_time_ns) == len(doc["events"]) + n_ends
+        forces = r.read_columns("/report/forces", ["t_cr"])
+        assert len(forces.log_time_ns) == pytest.approx(doc["input"]["duration_s"] * 10, abs=2)
+        topics = {t: c.msgtype for t, c in r.channels.items()}
+    with LogReader(demo_log) as r:
+        topics.update({t: c.msgtype for t, c in r.channels.items()})
+    # every plot path of the shipped layout names a topic and a field the shift's log or
+    # events.mcap carries
+    layout = json.loads((Path(__file__).parents[2] / "sample_data"
+                         / "shift.foxglove-layout.json").read_text())
+    reg = default_registry()
+    paths = [p["value"] for c in layout["configById"].values() for p in c.get("paths", [])]
+    paths += [c["topicToRender"] for c in layout["configById"].values()
+              if "topicToRender" in c]
+    assert len(paths) >= 7
+    for value in paths:
+        topic, _, field = value.partition(".")
+        assert topic in topics, value
+        if field:
+            assert field in {f.name for f in reg.get(topics[topic]).fields}, value
