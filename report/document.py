@@ -126,16 +126,18 @@ def _score_html(score: dict[str, Any] | None) -> str:
     def pct(x: Any) -> str:
         return "-" if x is None else f"{100 * x:.0f} %"
 
+    def metres(x: Any) -> str:
+        return "-" if x is None else f"{x:.2f} m"
+
+    lat = p["latency_revolutions"]["median"]
     rows = [
         ["pick failure", str(p["true"]), str(p["detected"]), pct(p["recall"]),
          pct(p["precision"]),
-         f"{_f(p['latency_revolutions']['median'], '{:.0f}')} rev. "
-         f"({_f(p['latency_s']['median'])} s)",
-         _f(p["face_error_m"]["median"], "{:.2f}") + " m", "-"],
+         "-" if lat is None else f"{lat:.0f} rev. ({_f(p['latency_s']['median'])} s)",
+         metres(p["face_error_m"]["median"]), "-"],
         ["out of seam", str(s["true"]), str(s["detected"]), pct(s["recall"]),
-         pct(s["precision"]), "-",
-         _f(s["face_start_error_m"]["median"], "{:.2f}") + " m",
-         _f(s["face_end_error_m"]["median"], "{:.2f}") + " m"],
+         pct(s["precision"]), "-", metres(s["face_start_error_m"]["median"]),
+         metres(s["face_end_error_m"]["median"])],
     ]
     acc = s["acceptance_subset"]
     if p["matched"]:
@@ -145,12 +147,13 @@ def _score_html(score: dict[str, Any] | None) -> str:
                       "rad. ")
     else:
         index_text = "No lost pick to match, so no pick index or angle to check. "
+    frame_text = ("Face positions compared in the simulator's frame, where the log starts "
+                  f"{score['face_frame_offset_m']:.2f} m from the maingate."
+                  if p["true"] or s["true"] else "")
     return (_table(["kind", "true", "detected", "recall", "precision", "median latency",
                     "median face error (start)", "median face error (end)"], rows)
             + f"<p>Out-of-seam episodes {html.escape(acc['rule'])}: {acc['found']} of "
-              f"{acc['true']} found. {index_text}Face positions compared in the "
-              f"simulator's frame, where the log starts {score['face_frame_offset_m']:.2f} m "
-              "from the maingate.</p>")
+              f"{acc['true']} found. {index_text}{frame_text}</p>")
 
 
 _CSS = """

@@ -436,6 +436,11 @@ def evidence_figure(revs: dict[str, Revolutions], det: Detections, on_score: flo
                 end = e.end_time_ns if e.end_time_ns is not None else e.start_time_ns
                 axes[1].axvspan(a, float(_dates(end)), alpha=0.2,
                                 color=CONTACT_COLOURS[str(e.extra["contact"])], lw=0)
+        if not any(ln.get_xydata().size for ln in axes[0].get_lines()):
+            axes[0].set_ylim(0.0, 8.0)
+            axes[0].text(0.5, 0.4, "no steady full-web revolution to measure the imbalance "
+                         "on (the drums did not cut the full web steadily)", ha="center",
+                         va="center", transform=axes[0].transAxes, fontsize=10)
         axes[0].set_ylabel("imbalance |z| (9-rev. mean)\n[% of the web]")
         axes[0].axhline(100.0 / 16.0, color="0.5", ls=":", lw=1.0)
         axes[0].text(0.0, 100.0 / 16.0, " one vane pick", va="bottom", fontsize=8, color="0.4",

@@ -20,6 +20,7 @@ SHEARER_TYPES = [
     "ChassisVelocity",
     "Cutter",
     "Event",
+    "FacePosition",
     "ForceEstimate",
     "Haulage",
     "Hydraulics",

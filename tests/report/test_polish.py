@@ -56,8 +56,14 @@ def _score(matched: int) -> dict[str, object]:
 def test_score_text_has_no_holes() -> None:
     text = _score_html(_score(0))
     assert "for - of" not in text and "No lost pick to match" in text
+    assert "- rev." not in text and "- m" not in text and "(- s)" not in text
     text = _score_html(_score(2))
     assert "Pick index right for 100 % of the 2 matched lost picks" in text
+    # a simulated log with no event at all: no frame to compare in, so no sentence on it
+    empty = _score(0)
+    empty["out_of_seam"]["true"] = 0  # type: ignore[index]
+    assert "simulator's frame" not in _score_html(empty)
+    assert "simulator's frame" in _score_html(_score(0))
 
 
 def test_routine_gating_is_one_summary_line() -> None:
