@@ -132,12 +132,27 @@ def _print_summary(doc: dict[str, object], where: Path) -> None:
         table.add_row(*(escape(c) for c in row))
     console.print(table)
     rows = event_rows(doc, compact=True)  # type: ignore[arg-type]
+    events = doc["events"]
+    assert isinstance(events, list)
     if rows:
+        # one date for every event (the usual shift): said once, the cells keep the time
+        # of day; a shift across midnight keeps the dates in the cells
+        dates = {c.split(" ")[0] for r in rows for c in (r[2], r[3]) if " " in c}
+        one_day = len(dates) == 1
+        if one_day:
+            console.print(escape(f"Events of {next(iter(dates))}:"), highlight=False)
+        known = inp["face_frame"]["source"] != "none"
+        if not known:
+            console.print(escape("face [m]: odometry from the log's start"),
+                          highlight=False)
         ev = Table(show_header=True, header_style="bold")
-        for col in ("kind", "drum", "start", "end", "face", "detail", "conf."):
-            ev.add_column(col, no_wrap=col in ("start", "end"))
-        for row in rows[:20]:
-            ev.add_row(*(escape(c) for c in row))
+        for col in ("kind", "drum", "start", "end", "face [m]",
+                    *(("shield",) if known else ()), "detail", "conf."):
+            ev.add_column(escape(col), no_wrap=col in ("start", "end", "face [m]", "shield"))
+        for row, e in zip(rows[:20], events[:20], strict=False):
+            times = [c.split(" ")[-1] if one_day else c for c in row[2:4]]
+            ev.add_row(*(escape(c) for c in (*row[:2], *times, *_where(e, known),
+                                             *row[5:])))
         console.print(ev)
         if len(rows) > 20:
             console.print(f"... and {len(rows) - 20} more events in report.json")
@@ -159,6 +174,23 @@ def _print_summary(doc: dict[str, object], where: Path) -> None:
                    _m(s["face_start_error_m"]["median"]))
         console.print(sc)
     console.print(escape(f"report: {where / 'report.html'} and {where / 'report.json'}"))
+
+
+def _where(e: dict[str, object], known: bool) -> list[str]:
+    """An event's place for the terminal: metres (a span) and shields, or odometry."""
+    def span(a: object, b: object, fmt: str) -> str:
+        if a is None:
+            return "-"
+        lo = fmt.format(a)
+        return lo if b is None or fmt.format(b) == lo else f"{lo}-{fmt.format(b)}"
+
+    if not known:
+        return [span(e["face_start_m"], e["face_end_m"], "{:.1f}")]
+    s0, s1 = e["shield_start"], e["shield_end"]
+    if isinstance(s0, int) and isinstance(s1, int) and s1 < s0:
+        s0, s1 = s1, s0
+    return [span(e["maingate_start_m"], e["maingate_end_m"], "{:.1f}"),
+            span(s0, s1, "{}")]
 
 
 def _m(x: object) -> str:
