@@ -77,8 +77,18 @@ def _time_axis(ax: Any, tz: Any) -> None:
     """Dated local times on ``ax``'s x axis (ISO order: 2026-01-05, 06:30)."""
     import matplotlib.dates as mdates
 
+    class Dated(mdates.ConciseDateFormatter):  # type: ignore[misc]
+        def format_ticks(self, values: Any) -> list[str]:
+            # a tick at local midnight carries the new date: a night shift reads right
+            labels: list[str] = list(super().format_ticks(values))  # type: ignore[no-untyped-call]
+            for i, v in enumerate(values):
+                t = mdates.num2date(v, tz=tz)  # type: ignore[no-untyped-call]
+                if (t.hour, t.minute, t.second) == (0, 0, 0) and "-" not in labels[i]:
+                    labels[i] = f"{labels[i]}\n{t:%Y-%m-%d}"
+            return labels
+
     loc = mdates.AutoDateLocator(tz=tz, minticks=4, maxticks=10)  # type: ignore[no-untyped-call]
-    fmt = mdates.ConciseDateFormatter(  # type: ignore[no-untyped-call]
+    fmt = Dated(  # type: ignore[no-untyped-call]
         loc, tz=tz, formats=["%Y", "%Y-%m", "%m-%d", "%H:%M", "%H:%M", "%H:%M:%S"],
         zero_formats=["", "%Y", "%Y-%m", "%Y-%m-%d", "%H:%M", "%H:%M"],
         offset_formats=["", "%Y", "%Y-%m", "%Y-%m-%d", "%Y-%m-%d", "%Y-%m-%d %H:%M"])

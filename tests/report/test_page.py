@@ -336,3 +336,27 @@ def test_events_mcap_and_the_foxglove_layout(demo_report: tuple[Path, dict[str, 
         assert topic in topics, value
         if field:
             assert field in {f.name for f in reg.get(topics[topic]).fields}, value
+
+
+def test_plot_axes_are_dated_across_midnight() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from report import figures as fg
+    from report.when import resolve_zone
+
+    zone = resolve_zone("Europe/Warsaw")
+    start = 1767653400 * 10**9          # 2026-01-05 23:50 in Warsaw (22:50 UTC)
+    t = start + np.arange(0, 20 * 60 * 10**9, 10**9, dtype=np.int64)
+    fig, ax = plt.subplots()
+    ax.plot(fg._dates(t), np.zeros(t.size))
+    fg._time_axis(ax, zone)
+    fig.canvas.draw()
+    labels = [x.get_text() for x in ax.get_xticklabels()]
+    plt.close(fig)
+    # local times of day, and the new date where the night shift crosses midnight
+    assert "23:55" in labels and "00:00\n2026-01-06" in labels, labels
+    assert ax.get_xlabel() == "time (Europe/Warsaw)"
