@@ -156,7 +156,7 @@ def test_same_input_same_bytes(demo_estimate: Path, demo_log: Path, tmp_path: Pa
     out, _ = demo_report
     again = tmp_path / "again"
     make_report(demo_estimate, ReportOptions(out_dir=again, log=demo_log, tz="UTC"))
-    for name in ("report.json", "report.html"):
+    for name in ("report.json", "report.html", "revolutions.parquet", "events.mcap"):
         assert (again / name).read_bytes() == (out / name).read_bytes(), name
     timed = make_report(demo_estimate, ReportOptions(out_dir=tmp_path / "timed",
                                                      log=demo_log, figures=False,
