@@ -468,6 +468,13 @@ def evidence_figure(revs: dict[str, Revolutions], det: Detections, on_score: flo
                      transform=axes[1].get_yaxis_transform())
         axes[1].set_ylabel("out-of-seam score\n[baseline scale units]")
         axes[1].set_yscale("symlog", linthresh=10.0)
+        from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
+
+        # plain numbers at 1-2-5 steps (the default symlog ticks print 7.35 x 10^0)
+        steps = [k * 10.0**e for e in range(5) for k in (1.0, 2.0, 5.0)]
+        axes[1].yaxis.set_major_locator(FixedLocator([-5.0, -2.0, -1.0, 0.0, *steps]))
+        axes[1].yaxis.set_minor_locator(NullLocator())
+        axes[1].yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
         _time_axis(axes[1], tz)
         fig.tight_layout()
         return _png(fig)
