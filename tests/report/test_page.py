@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import jsonschema
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
@@ -239,6 +240,15 @@ def test_places_from_the_maingate_with_shields(demo_report: tuple[Path, dict[str
 
     with LogReader(demo_log) as r:
         truth = json.loads(r.metadata["shearer.truth"]["events"])
+        pos = r.read_columns("/face_position", ["maingate_distance_m", "shield"])
+        odo = r.read_columns("/haulage", ["face_position_m"])
+    # the position system is the odometry referenced to the maingate, and its shield
+    dist = np.asarray(pos["maingate_distance_m"])
+    at = np.interp(np.asarray(pos.log_time_ns, dtype=float),
+                   np.asarray(odo.log_time_ns, dtype=float), np.asarray(odo["face_position_m"]))
+    assert np.allclose(dist - at, 100.0, atol=1e-3)
+    assert np.array_equal(np.asarray(pos["shield"]), np.floor(dist / 1.75).astype(int) + 1)
+    assert len(pos.log_time_ns) == pytest.approx(180 * 5, abs=1)     # 5 Hz
     true_pick = next(t for t in truth if t["kind"] == "pick_failure")
     pick = next(e for e in doc["events"] if e["kind"] == "pick_failure")
     # where the pick was lost, as the truth has it (from the maingate), within 0.5 m
