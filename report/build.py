@@ -281,6 +281,8 @@ def make_report(input_path: Path, options: ReportOptions, *,
     out_dir = options.out_dir
     _check_outputs(out_dir, options.overwrite)
     params = load_params(options.params_path)
+    if options.face_origin is not None:  # a bad --face-origin fails before any estimating
+        parse_face_origin(options.face_origin, *_shield_geometry(params))
     est_wall = 0.0
     damaged: str | None = None
     log_path: Path | None = options.log

@@ -299,13 +299,16 @@ def test_face_origin_for_an_odometry_only_log(demo_estimate: Path, demo_log: Pat
     ("shield:900", "shield 900 is not on the face (shields 1-171)"),
     ("-3", "-3 m is off the face"), ("middle", "neither metres from the maingate")])
 def test_bad_face_origin_is_one_line_exit_2(value: str, says: str, demo_estimate: Path,
-                                           tmp_path: Path) -> None:
-    r = CliRunner().invoke(app, ["report", str(demo_estimate), "-o", str(tmp_path / "r"),
-                                 f"--face-origin={value}", "-q"])
-    assert r.exit_code == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("shearer: error: --face-origin: ")
-    assert says in lines[0]
+                                           demo_log: Path, tmp_path: Path) -> None:
+    # an estimate, and a log (refused before the estimate is made: nothing written)
+    for source, out in ((demo_estimate, tmp_path / "r"), (demo_log, tmp_path / "r2")):
+        r = CliRunner().invoke(app, ["report", str(source), "-o", str(out),
+                                     f"--face-origin={value}", "-q"])
+        assert r.exit_code == 2
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("shearer: error: --face-origin: ")
+        assert says in lines[0]
+        assert not out.exists()
 
 
 def test_docs_describe_every_field() -> None:
