@@ -25,6 +25,14 @@ def _kinds(value: str | None) -> str | None:
     return value
 
 
+def _schema(value: bool) -> None:
+    if value:
+        from report.schema import schema_text
+
+        typer.echo(schema_text(), nl=False)
+        raise typer.Exit(0)
+
+
 @app.command("report")
 def report(
     input_path: Annotated[Path, typer.Argument(
@@ -51,8 +59,23 @@ def report(
         "--params", dir_okay=False, show_default=False,
         help="Machine parameter file (TOML); the built-in defaults without it.")] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace existing outputs.")] = False,
+    tz: Annotated[str | None, typer.Option(
+        "--tz", metavar="ZONE", show_default=False,
+        help="Time zone of the tables, plots and the JSON's ISO times: an IANA name "
+        "(Australia/Brisbane) or UTC; default: this machine's local zone.")] = None,
+    face_origin: Annotated[str | None, typer.Option(
+        "--face-origin", metavar="METRES|shield:N", show_default=False,
+        help="Where the machine was at the log's start, for a log with only odometry: "
+        "metres from the maingate, or shield:N. Default: the log's position system.")
+    ] = None,
+    timings: Annotated[bool, typer.Option(
+        "--timings", help="Add wall-clock times (timing_s) to report.json; without it the "
+        "same input gives the same bytes.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q",
                                         help="No progress bar, no summary.")] = False,
+    _schema_flag: Annotated[bool, typer.Option(
+        "--schema", callback=_schema, is_eager=True, expose_value=False,
+        help="Print report.json's JSON Schema (draft 2020-12) and exit.")] = False,
 ) -> None:
     """Report force statistics, lost picks and out-of-seam cutting of a shift.
 
@@ -67,7 +90,8 @@ def report(
     target = out_dir if out_dir is not None else Path.cwd() / f"{stem}.report"
     with library_errors():
         options = ReportOptions(out_dir=target, log=log, params_path=params, overwrite=force,
-                                fail_on=kinds)
+                                fail_on=kinds, tz=tz, face_origin=face_origin,
+                                timings=timings)
         is_log = input_path.suffix.lower() == ".mcap"
         with progress("estimate", 1.0, quiet=quiet or json_out or not is_log) as bar:
             result = make_report(input_path, options, progress=bar)
@@ -97,6 +121,10 @@ def _print_summary(doc: dict[str, object], where: Path) -> None:
     summary = doc["summary"]
     assert isinstance(summary, dict)
     console.print(f"[bold]{escape(str(summary['verdict']))}[/bold]")
+    inp = doc["input"]
+    assert isinstance(inp, dict)
+    console.print(escape(f"Times in {inp['time_zone']}. {inp['face_frame']['description']}"),
+                  highlight=False)
     table = Table(show_header=True, header_style="bold")
     for col in ("", "left drum", "right drum"):
         table.add_column(col)
@@ -104,12 +132,27 @@ def _print_summary(doc: dict[str, object], where: Path) -> None:
         table.add_row(*(escape(c) for c in row))
     console.print(table)
     rows = event_rows(doc, compact=True)  # type: ignore[arg-type]
+    events = doc["events"]
+    assert isinstance(events, list)
     if rows:
+        # one date for every event (the usual shift): said once, the cells keep the time
+        # of day; a shift across midnight keeps the dates in the cells
+        dates = {c.split(" ")[0] for r in rows for c in (r[2], r[3]) if " " in c}
+        one_day = len(dates) == 1
+        if one_day:
+            console.print(escape(f"Events of {next(iter(dates))}:"), highlight=False)
+        known = inp["face_frame"]["source"] != "none"
+        if not known:
+            console.print(escape("face [m]: odometry from the log's start"),
+                          highlight=False)
         ev = Table(show_header=True, header_style="bold")
-        for col in ("kind", "drum", "start", "end", "face", "detail", "conf."):
-            ev.add_column(col)
-        for row in rows[:20]:
-            ev.add_row(*(escape(c) for c in row))
+        for col in ("kind", "drum", "start", "end", "face [m]",
+                    *(("shield",) if known else ()), "detail", "conf."):
+            ev.add_column(escape(col), no_wrap=col in ("start", "end", "face [m]", "shield"))
+        for row, e in zip(rows[:20], events[:20], strict=False):
+            times = [c.split(" ")[-1] if one_day else c for c in row[2:4]]
+            ev.add_row(*(escape(c) for c in (*row[:2], *times, *_where(e, known),
+                                             *row[5:])))
         console.print(ev)
         if len(rows) > 20:
             console.print(f"... and {len(rows) - 20} more events in report.json")
@@ -131,6 +174,23 @@ def _print_summary(doc: dict[str, object], where: Path) -> None:
                    _m(s["face_start_error_m"]["median"]))
         console.print(sc)
     console.print(escape(f"report: {where / 'report.html'} and {where / 'report.json'}"))
+
+
+def _where(e: dict[str, object], known: bool) -> list[str]:
+    """An event's place for the terminal: metres (a span) and shields, or odometry."""
+    def span(a: object, b: object, fmt: str) -> str:
+        if a is None:
+            return "-"
+        lo = fmt.format(a)
+        return lo if b is None or fmt.format(b) == lo else f"{lo}-{fmt.format(b)}"
+
+    if not known:
+        return [span(e["face_start_m"], e["face_end_m"], "{:.1f}")]
+    s0, s1 = e["shield_start"], e["shield_end"]
+    if isinstance(s0, int) and isinstance(s1, int) and s1 < s0:
+        s0, s1 = s1, s0
+    return [span(e["maingate_start_m"], e["maingate_end_m"], "{:.1f}"),
+            span(s0, s1, "{}")]
 
 
 def _m(x: object) -> str:

@@ -91,7 +91,7 @@ def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.Path
     streams = Streams.from_seed(scenario.seed)
     gains = machine_gains(machine, params, scenario.seed)
     rng = streams.noise
-    specs = channel_specs(machine.params, gains, machine.errors)
+    specs = channel_specs(machine.params, gains, machine.errors, scenario.x0_m)
     renames = {s.topic: _field_case(s.msgtype) for s in specs}
     with LogWriter(path, overwrite=overwrite) as w:
         channels = [(s, w.add_channel(s.topic, s.msgtype, frame_id=s.frame_id)) for s in specs]
