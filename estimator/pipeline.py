@@ -116,6 +116,8 @@ class EstimateResult:
     duration_s: float
     wall_s: float
     dropped_nan: dict[str, int] = field(default_factory=dict)
+    #: known-input samples rejected as spikes and bridged, per channel
+    input_spikes: dict[str, int] = field(default_factory=dict)
     gated: dict[str, int] = field(default_factory=dict)
     gap_steps: int = 0
     diverged_windows: int = 0
@@ -315,6 +317,7 @@ def estimate_log(
                         _dropout_spans(run.times), run.consider)
     dropped, gated, damage, grid = run.dropped, run.gated, run.damage, run.grid
     result.dropped_nan = dropped
+    result.input_spikes = run.rejected
     result.gated = gated
     result.damaged = None if damage is None else str(damage)
     result.nominal_gains = options.strain_gains is None
@@ -339,6 +342,7 @@ def _audit_metadata(run: EngineRun) -> dict[str, str]:
     meta["dropout_bits"] = json.dumps(required_topics())
     meta["diverged"] = divergence_metadata(run.divergence, t_ref)
     meta["nan_samples"] = json.dumps(run.dropped)
+    meta["input_spikes"] = json.dumps(run.rejected)
     return meta
 
 
@@ -360,6 +364,8 @@ class EngineRun:
     #: the consider sd of each force at each step (n_steps, 8), included in the
     #: outputs' sigmas; None without ``EstimateOptions.consider``
     consider: np.ndarray | None = None
+    #: input samples rejected as spikes and bridged, per channel (estimator.problem)
+    rejected: dict[str, int] = field(default_factory=dict)
 
 
 def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOptions, *,
@@ -384,11 +390,11 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
         if progress:
             progress(done / of, total)
 
-    filtered, smoothed, dropped, gated_count = _pass(
+    filtered, smoothed, dropped, gated_count, rejected = _pass(
         reader, times, data, grid, params, options, gains, None, main_progress)
     gated = {GROUPS[g].topic: int(c) for g, c in enumerate(gated_count) if c}
     run = EngineRun(grid, gains, filtered, smoothed, dropped, gated, reader.damage, times,
-                    nis_divergence(filtered, grid))
+                    nis_divergence(filtered, grid), rejected=rejected)
     if n_consider:
         def consider_progress(done: float, of: float) -> None:
             if progress:
@@ -417,13 +423,16 @@ def _pass(reader: LogReader, times: TimeAudit, data: dict[str, ChannelData] | No
           gains: tuple[float, ...],
           transform: Callable[[dict[str, dict[str, np.ndarray]]], None] | None,
           progress: ProgressFn | None,
-          ) -> tuple[list[ChunkOutput], list[ChunkOutput], dict[str, int], np.ndarray]:
+          ) -> tuple[list[ChunkOutput], list[ChunkOutput], dict[str, int], np.ndarray,
+                     dict[str, int]]:
     """One run of the engine over the log's chunks: filtered and smoothed outputs (time
-    order), NaN samples dropped per channel, gated updates per channel group.
+    order), NaN samples dropped per channel, gated updates per channel group, input
+    spikes rejected per channel (:func:`estimator.problem.build_problem`).
     ``transform`` changes each span's samples in place before they are used."""
     steps_per_chunk = max(1, round(options.chunk_s / options.dt))
     n_chunks = math.ceil(grid.n_steps / steps_per_chunk)
     dropped: dict[str, int] = {}
+    rejected: dict[str, int] = {}
     counted: set[int] = set()
 
     def chunk_at(i: int):  # type: ignore[no-untyped-def]
@@ -440,6 +449,8 @@ def _pass(reader: LogReader, times: TimeAudit, data: dict[str, ChannelData] | No
             counted.add(i)
             for topic, n in prob.dropped_nan.items():
                 dropped[topic] = dropped.get(topic, 0) + n
+            for topic, n in prob.rejected_inputs.items():
+                rejected[topic] = rejected.get(topic, 0) + n
         return prob
 
     design = get_design(options.design)
@@ -459,7 +470,7 @@ def _pass(reader: LogReader, times: TimeAudit, data: dict[str, ChannelData] | No
         _run_chunks(engine, chunk_at, n_chunks, options.smoother, filtered, smoothed,
                     progress)
     return ([f for f in filtered if f is not None], [s for s in smoothed if s is not None],
-            dropped, engine.gated_count)
+            dropped, engine.gated_count, rejected)
 
 
 def _consider_sd(reader: LogReader, times: TimeAudit, data: dict[str, ChannelData] | None,

@@ -101,6 +101,8 @@ class Problem:
     #: The transition's inputs at step ``k0 - 1`` (theta_p, s_f, u_mid, drum_theta,
     #: drum_omega): the transition into step ``k0`` starts there.
     before: tuple[np.ndarray, float, np.ndarray, np.ndarray, np.ndarray] | None = None
+    #: input samples of the window rejected as spikes, per channel (bridged)
+    rejected_inputs: dict[str, int] = field(default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -167,6 +169,63 @@ def _count_nonfinite(span: SensorSpan, grid: Grid, k0: int, k1: int) -> dict[str
     return counts
 
 
+#: The known inputs whose samples are checked for spikes: (topic, field) of F_h, T_d, M_r.
+GATED_INPUTS = ("F_hl", "F_hr", "T_dl", "T_dr", "M_rl", "M_rr")
+#: Samples in the running median of the spike test: 5 at 100 Hz (50 ms) follows the drum
+#: harmonics (up to 10 Hz) and a step in two samples, and outvotes a lone bad sample.
+SPIKE_WINDOW = 5
+#: A sample whose residual from the running median exceeds this many times the span's
+#: 99th percentile of that residual is a spike. The percentile scales with what the
+#: channel really does (its noise, its harmonics, the tails of a drive controller's
+#: signal) and ignores up to 1 % of bad samples; ten times it is 26 sds of Gaussian
+#: noise, while a transducer fault, a bit flip or a unit glitch is orders beyond.
+SPIKE_FACTOR = 10.0
+#: The residual's quantile that sets the spike test's scale.
+SPIKE_QUANTILE = 0.99
+
+
+def _reject_input_spikes(span: SensorSpan, grid: Grid, k0: int, k1: int,
+                         ) -> tuple[SensorSpan, dict[str, int]]:
+    """The span with each known input's spikes set to NaN (bridged by interpolation, as a
+    NaN sample is), and the number rejected per channel inside steps ``[k0, k1)``.
+
+    A spike is a sample whose residual from the running median of :data:`SPIKE_WINDOW`
+    samples is more than :data:`SPIKE_FACTOR` times the span's :data:`SPIKE_QUANTILE`
+    quantile of that residual. An input feeds the plant
+    directly: one haulage force of 1e12 N would otherwise drive the state non-finite.
+    """
+    from scipy.ndimage import median_filter
+
+    out = dict(span)
+    counts: dict[str, int] = {}
+    for name in GATED_INPUTS:
+        topic, fld = INPUT_FIELDS[name]
+        cols = out.get(topic)
+        if cols is None or fld not in cols:
+            continue
+        v = np.asarray(cols[fld], dtype=np.float64)
+        ok = np.isfinite(v)
+        if ok.sum() < 2 * SPIKE_WINDOW:
+            continue
+        vf = v[ok]
+        r = vf - median_filter(vf, size=SPIKE_WINDOW, mode="nearest")
+        scale = float(np.quantile(np.abs(r), SPIKE_QUANTILE))
+        scale = max(scale, 1e-9 * float(np.median(np.abs(vf))), 1e-300)
+        spike = np.zeros(v.shape, dtype=bool)
+        spike[ok] = np.abs(r) > SPIKE_FACTOR * scale
+        if not spike.any():
+            continue
+        t = (np.asarray(cols["log_time_ns"]) - grid.t0_ns) * 1e-9
+        ks = np.floor(t / grid.dt + 0.5).astype(np.int64)
+        n = int((spike & (ks >= k0) & (ks < k1)).sum())
+        if n:
+            counts[topic] = counts.get(topic, 0) + n
+        cols = dict(cols)
+        cols[fld] = np.where(spike, np.nan, v)
+        out[topic] = cols
+    return out, counts
+
+
 def unwrap_angle(angle: np.ndarray, t_s: np.ndarray | None = None,
                  speed: np.ndarray | None = None) -> np.ndarray:
     """Unwrap a drum angle [rad].
@@ -203,6 +262,8 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
     sample; :mod:`estimator.timebase` counts them).
     """
     span = {topic: _first_of_equal_times(cols) for topic, cols in span.items()}
+    dropped = _count_nonfinite(span, grid, k0, k1)
+    span, rejected = _reject_input_spikes(span, grid, k0, k1)
     # the inputs from step k0 - 1 on: the transition into step k0 starts there
     N = k1 - k0 + 1
     k = np.arange(k0 - 1, k1)
@@ -245,7 +306,6 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
     N = k1 - k0
 
     groups, taus, zs, steps = [], [], [], []
-    dropped = _count_nonfinite(span, grid, k0, k1)
     for g, spec in enumerate(GROUPS):
         cols = span.get(spec.topic)
         if cols is None:
@@ -279,4 +339,4 @@ def build_problem(span: SensorSpan, grid: Grid, k0: int, k1: int, *,
         obs_z = np.zeros((0, 3))
     step_ptr = np.searchsorted(step_arr, np.arange(N + 1)).astype(np.int64)
     return Problem(k0, k1, theta_p, s_f, u_mid, u_k, u_rate, drum_theta, drum_omega, face_m,
-                   step_ptr, obs_group, obs_tau, obs_z, dropped, before)
+                   step_ptr, obs_group, obs_tau, obs_z, dropped, before, rejected)

@@ -99,6 +99,9 @@ def _report(log: Path, result: EstimateResult, *, quiet: bool) -> None:
 
     for topic, n in result.dropped_nan.items():
         warn(f"{log}: {topic}: skipped {n} samples with NaN or infinite values")
+    for topic, n in result.input_spikes.items():
+        warn(f"{log}: {topic}: {n} input samples rejected as spikes (bridged from their "
+             "neighbours)")
     lines = [] if result.times is None else result.times.describe()
     for line in lines:
         warn(f"{log}: {line}")
