@@ -63,6 +63,11 @@ MARGIN_NS = 200_000_000
 #: friction regularised: at rest the static friction is unknown, in motion it is mu F_n).
 FRICTION_SPEED = 0.01
 SCHEMA_VERSION = 1
+#: The longest silence of every channel at once [s] that the estimator bridges by
+#: prediction: the force models' random walks and the plant's drift grow the covariance
+#: without bound, and a 10 s silence made the state non-finite. After a longer one the
+#: estimate starts again from its prior at the first data (a restart, flagged).
+BRIDGE_S = 5.0
 #: Sensor data of a log [bytes] up to which the estimator reads each channel once, whole,
 #: and keeps it (a shearer log holds 2.9 MB a minute: some 45 minutes); a longer log's
 #: channels are read once for the time audit and then span by span.
@@ -118,6 +123,8 @@ class EstimateResult:
     dropped_nan: dict[str, int] = field(default_factory=dict)
     #: known-input samples rejected as spikes and bridged, per channel
     input_spikes: dict[str, int] = field(default_factory=dict)
+    #: the silences (s) after which the estimate started again from its prior
+    restarts: list[float] = field(default_factory=list)
     gated: dict[str, int] = field(default_factory=dict)
     gap_steps: int = 0
     diverged_windows: int = 0
@@ -318,6 +325,9 @@ def estimate_log(
     dropped, gated, damage, grid = run.dropped, run.gated, run.damage, run.grid
     result.dropped_nan = dropped
     result.input_spikes = run.rejected
+    result.restarts = ([] if run.times is None else
+                       [(b - a) * grid.dt for a, b in silences(run.times, grid)
+                        if b < grid.n_steps])
     result.gated = gated
     result.damaged = None if damage is None else str(damage)
     result.nominal_gains = options.strain_gains is None
@@ -343,6 +353,10 @@ def _audit_metadata(run: EngineRun) -> dict[str, str]:
     meta["diverged"] = divergence_metadata(run.divergence, t_ref)
     meta["nan_samples"] = json.dumps(run.dropped)
     meta["input_spikes"] = json.dumps(run.rejected)
+    meta["restarts"] = json.dumps([
+        {"time_ns": int(run.grid.time_ns(b)), "after_silence_s": round((b - a) * run.grid.dt, 3)}
+        for a, b in (silences(run.times, run.grid) if run.times is not None else [])
+        if b < run.grid.n_steps])
     return meta
 
 
@@ -390,7 +404,7 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
         if progress:
             progress(done / of, total)
 
-    filtered, smoothed, dropped, gated_count, rejected = _pass(
+    filtered, smoothed, dropped, gated_count, rejected = _segmented_pass(
         reader, times, data, grid, params, options, gains, None, main_progress)
     gated = {GROUPS[g].topic: int(c) for g, c in enumerate(gated_count) if c}
     run = EngineRun(grid, gains, filtered, smoothed, dropped, gated, reader.damage, times,
@@ -416,6 +430,93 @@ CONSIDER_COST = 0.5
 def _consider_items(params: ShearerParams, options: EstimateOptions) -> list[ConsiderItem]:
     return consider_items(params, strain_gains_known=options.strain_gains is not None,
                           strain_gain_sd=options.strain_gain_sd)
+
+
+def silences(times: TimeAudit, grid: Grid) -> list[tuple[int, int]]:
+    """Step ranges ``[a, b)`` of ``grid`` inside which every channel is silent for longer
+    than :data:`BRIDGE_S` (from each channel's dropouts, :mod:`estimator.timebase`)."""
+    spans: list[tuple[int, int]] | None = None
+    for ch in times.channels.values():
+        mine = [(d.start_ns, d.end_ns) for d in ch.dropouts]
+        if spans is None:
+            spans = mine
+            continue
+        spans = [(max(a, c), min(b, d)) for a, b in spans for c, d in mine
+                 if max(a, c) < min(b, d)]
+    out = []
+    for a_ns, b_ns in sorted(spans or []):
+        if (b_ns - a_ns) * 1e-9 <= BRIDGE_S:
+            continue
+        ka = max(0, math.ceil((a_ns - grid.t0_ns) / (grid.dt * 1e9)))
+        kb = min(grid.n_steps, math.ceil((b_ns - grid.t0_ns) / (grid.dt * 1e9)))
+        if kb > ka:
+            out.append((ka, kb))
+    return out
+
+
+def _segmented_pass(reader: LogReader, times: TimeAudit,
+                    data: dict[str, ChannelData] | None, grid: Grid, params: ShearerParams,
+                    options: EstimateOptions, gains: tuple[float, ...],
+                    transform: Callable[[dict[str, dict[str, np.ndarray]]], None] | None,
+                    progress: ProgressFn | None,
+                    ) -> tuple[list[ChunkOutput], list[ChunkOutput], dict[str, int],
+                               np.ndarray, dict[str, int]]:
+    """:func:`_pass` over the stretches between the log's long silences (:func:`silences`),
+    each from the prior, as one output on ``grid``: the silent steps hold NaN forces and
+    no measurement rows (prediction-only steps, the ``gap`` column)."""
+    quiet = silences(times, grid)
+    if not quiet:
+        return _pass(reader, times, data, grid, params, options, gains, transform, progress)
+    bounds, k = [], 0
+    for a, b in quiet:
+        if a > k:
+            bounds.append((k, a))
+        k = b
+    if k < grid.n_steps:
+        bounds.append((k, grid.n_steps))
+    filtered: list[ChunkOutput] = []
+    smoothed: list[ChunkOutput] = []
+    dropped: dict[str, int] = {}
+    rejected: dict[str, int] = {}
+    gated_count: np.ndarray | None = None
+    done = 0
+    for a, b in bounds:
+        sub = Grid(int(grid.time_ns(a)), grid.dt, b - a)
+
+        def sub_progress(d: float, of: float, start: int = done, n: int = b - a) -> None:
+            if progress:
+                progress((start + d / of * n) / grid.n_steps, 1.0)
+
+        f, sm, dr, gc, rj = _pass(reader, times, data, sub, params, options, gains,
+                                  transform, sub_progress)
+        done += b - a
+        filtered += [_shifted(o, a) for o in f]
+        smoothed += [_shifted(o, a) for o in sm]
+        for src, dst in ((dr, dropped), (rj, rejected)):
+            for topic, n in src.items():
+                dst[topic] = dst.get(topic, 0) + n
+        gated_count = gc.copy() if gated_count is None else gated_count + gc
+    for a, b in quiet:
+        filtered.append(_silent(a, b))
+        if options.smoother:
+            smoothed.append(_silent(a, b))
+    filtered.sort(key=lambda o: o.k0)
+    smoothed.sort(key=lambda o: o.k0)
+    assert gated_count is not None
+    return filtered, smoothed, dropped, gated_count, rejected
+
+
+def _shifted(out: ChunkOutput, k: int) -> ChunkOutput:
+    out.k0 += k
+    out.k1 += k
+    return out
+
+
+def _silent(a: int, b: int) -> ChunkOutput:
+    n = b - a
+    return ChunkOutput(a, b, np.full((n, 8), np.nan), np.full((n, 8), np.nan), np.zeros(n),
+                       np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+                       np.full(n, np.nan), np.full((n, 2), np.nan))
 
 
 def _pass(reader: LogReader, times: TimeAudit, data: dict[str, ChannelData] | None,
@@ -484,7 +585,8 @@ def _consider_sd(reader: LogReader, times: TimeAudit, data: dict[str, ChannelDat
     def forces(p: ShearerParams,
                transform: Callable[[dict[str, dict[str, np.ndarray]]], None] | None
                ) -> np.ndarray:
-        outs = _pass(reader, times, data, grid, p, opts, gains, transform, None)[0]
+        outs = _segmented_pass(reader, times, data, grid, p, opts, gains, transform,
+                               None)[0]
         return np.concatenate([o.forces for o in outs])
 
     base = forces(params, None)

@@ -96,9 +96,15 @@ def estimate(
 def _report(log: Path, result: EstimateResult, *, quiet: bool) -> None:
     """Warnings for what was found in the log, then the exit code it calls for."""
     from estimator.consistency import describe_divergence
+    from estimator.pipeline import BRIDGE_S
 
     for topic, n in result.dropped_nan.items():
         warn(f"{log}: {topic}: skipped {n} samples with NaN or infinite values")
+    if result.restarts:
+        longest = max(result.restarts)
+        warn(f"{log}: the estimate started again from its prior after {len(result.restarts)} "
+             f"silence(s) of every channel longer than the {BRIDGE_S:g} s prediction bridges "
+             f"(longest {longest:.1f} s; metadata 'restarts')")
     for topic, n in result.input_spikes.items():
         warn(f"{log}: {topic}: {n} input samples rejected as spikes (bridged from their "
              "neighbours)")
