@@ -60,8 +60,17 @@ class ReportOptions:
     fail_on: tuple[str, ...] = ()
     pick: PickSettings = field(default_factory=PickSettings)
     seam: SeamSettings = field(default_factory=SeamSettings)
+    #: design of the estimate made from a log (the one that carries odd drum orders)
+    design: str = "harmonic7-odd"
+    #: strain gains (K_eps_c, K_eps_l, K_eps_r) of that estimate; None: nominal
+    strain_gains: tuple[float, float, float] | None = None
+    calibration_source: str = "nominal"
 
     def __post_init__(self) -> None:
+        try:
+            get_design(self.design)
+        except ValueError as err:
+            raise ReportUsageError(f"--design: {err}") from err
         unknown = [k for k in self.fail_on if k not in EVENT_KINDS]
         if unknown:
             raise ReportUsageError(f"--fail-on: unknown event kind {unknown[0]!r} "
@@ -123,15 +132,18 @@ def _write(path: Path, data: bytes, overwrite: bool) -> None:
         raise
 
 
-def _estimate_first(log: Path, out_dir: Path, params: ShearerParams, overwrite: bool,
+def _estimate_first(log: Path, options: ReportOptions, params: ShearerParams,
                     progress: ProgressFn | None) -> tuple[Path, float, str | None]:
-    """Run `shearer estimate` with the design suited to detection (odd drum orders)."""
+    """Run `shearer estimate` with the options' design (default: odd drum orders, suited
+    to detection) and strain gains."""
     from estimator.pipeline import EstimateOptions, estimate_log
 
+    out_dir = options.out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
-    res = estimate_log(log, out_dir / "estimate", params,
-                       EstimateOptions(design="harmonic7-odd"), overwrite=overwrite,
-                       progress=progress)
+    est_options = EstimateOptions(design=options.design, strain_gains=options.strain_gains,
+                                  calibration_source=options.calibration_source)
+    res = estimate_log(log, out_dir / "estimate", params, est_options,
+                       overwrite=options.overwrite, progress=progress)
     return res.parquet, res.wall_s, res.damaged
 
 
@@ -238,8 +250,7 @@ def make_report(input_path: Path, options: ReportOptions, *,
     if input_path.suffix.lower() == ".mcap":
         if not input_path.is_file():
             raise ReportInputError(f"{input_path}: no such log file")
-        parquet, est_wall, damaged = _estimate_first(input_path, out_dir, params,
-                                                     options.overwrite, progress)
+        parquet, est_wall, damaged = _estimate_first(input_path, options, params, progress)
         log_path = input_path
     else:
         parquet = input_path

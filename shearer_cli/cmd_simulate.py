@@ -60,9 +60,20 @@ def simulate_cmd(
     ] = Path("shift.mcap"),
     force: Annotated[bool, typer.Option("--force", help="Replace an existing log.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    shifts: Annotated[
+        int | None,
+        typer.Option("--shifts", metavar="N", min=1,
+                     help="With --scenario shift: N shifts of one machine whose state "
+                     "carries over (lost picks, wear, the face, start times); -o is then "
+                     "a directory for shift-01.mcap, ..."),
+    ] = None,
 ) -> None:
     if seed < 0:
         fail(f"--seed must be >= 0, got {seed}", ExitCode.USAGE)
+    if shifts is not None:
+        _sequence(scenario, duration, seed, params_file, output, shifts, force=force,
+                  quiet=quiet)
+        return
     try:
         duration_s = None if duration is None else parse_duration(duration)
     except DurationError as err:
@@ -90,4 +101,39 @@ def simulate_cmd(
     except FormatError as err:
         fail(str(err), ExitCode.BAD_INPUT)
     except SimError as err:
+        fail(str(err), ExitCode.BAD_INPUT)
+
+
+def _sequence(scenario: str, duration: str | None, seed: int, params_file: Path | None,
+              output: Path, shifts: int, *, force: bool, quiet: bool) -> None:
+    """``--shifts N``: a sequence of shifts into the directory ``output``."""
+    from sim.sequence import simulate_sequence
+
+    if scenario != "shift":
+        fail(f"--shifts needs --scenario shift, got {scenario!r}", ExitCode.USAGE)
+    try:
+        duration_s = None if duration is None else parse_duration(duration)
+    except DurationError as err:
+        fail(str(err), ExitCode.USAGE)
+    try:
+        params = load_params(params_file)
+    except ParamsError as err:
+        fail(str(err), ExitCode.BAD_INPUT)
+    if output.exists() and not output.is_dir():
+        fail(f"{output}: exists and is not a directory (--shifts writes a directory)",
+             ExitCode.USAGE)
+    try:
+        output.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        fail(f"{output}: cannot create the directory: {err.strerror or err}", ExitCode.USAGE)
+    total_s = (default_duration(scenario, params) if duration_s is None else duration_s)
+    try:
+        with progress(f"simulating {shifts} shifts", total_s * shifts, quiet=quiet) as update:
+            simulate_sequence(shifts, duration_s, seed, params, output, overwrite=force,
+                              progress=update)
+    except OutputExistsError as err:
+        fail(f"{err} (use --force to replace it)", ExitCode.USAGE)
+    except (UnwritableOutputError, OSError) as err:
+        fail(str(err), ExitCode.USAGE)
+    except (ScenarioError, FormatError, SimError) as err:
         fail(str(err), ExitCode.BAD_INPUT)

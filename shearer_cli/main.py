@@ -42,7 +42,8 @@ def _register() -> None:
     # Commands register themselves; importing them here keeps main.py the one entry point.
     from importlib import import_module
 
-    for name in ("simulate", "estimate", "evaluate", "calibrate", "report", "recover"):
+    for name in ("simulate", "estimate", "evaluate", "calibrate", "report", "batch",
+                 "recover"):
         try:
             import_module(f"shearer_cli.cmd_{name}")
         except ModuleNotFoundError as err:

@@ -56,6 +56,8 @@ class RunResult:
     lacing: Lacing
     events: list[TruthEvent] = field(default_factory=list)
     n_steps: int = 0
+    #: each drum's pick wear at the end (0..1), for the next shift of a sequence
+    final_wear: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(slots=True)
@@ -150,7 +152,7 @@ def run(scenario: Scenario, params: ShearerParams, on_block: Callable[[Block], N
     pk = np.zeros((kern.N_PK, 2, lacing.n_picks))
     s_last = np.zeros((2, lacing.n_lines))
     ps = np.zeros(kern.N_PS)
-    wear = np.zeros(2)
+    wear = np.array(scenario.initial_wear, dtype=np.float64)
     cmd = _command_table(scenario)
     block_steps = max(1, round(params.simulation.block / dt))
     rec = np.zeros((block_steps, kern.N_REC))
@@ -211,4 +213,5 @@ def run(scenario: Scenario, params: ShearerParams, on_block: Callable[[Block], N
             unique.append(ev)
     result.events = sorted(unique, key=lambda e: (e.start_time_ns, e.kind, e.drum))
     result.n_steps = n_total
+    result.final_wear = (float(wear[0]), float(wear[1]))
     return result

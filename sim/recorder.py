@@ -43,6 +43,8 @@ class SimulationSummary:
     messages: int
     events: tuple[dict[str, Any], ...]
     strain_gains: tuple[float, float, float]
+    #: each drum's pick wear at the end of the run (0..1)
+    final_wear: tuple[float, float] = (0.0, 0.0)
 
 
 def _iso(epoch_ns: int) -> str:
@@ -75,7 +77,7 @@ def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.Path
     formats.errors.UnwritableOutputError
         The output cannot be written.
     """
-    epoch_ns = round(params.simulation.start_epoch_s) * 1_000_000_000
+    epoch_ns = round(params.simulation.start_epoch_s + scenario.start_offset_s) * 1_000_000_000
     step_ns = round(params.simulation.step * 1e9)
     path = Path(out_path)
     count = 0
@@ -129,6 +131,7 @@ def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.Path
             "duration_s": repr(float(scenario.duration_s)),
             "start_time": _iso(epoch_ns),
             "start_time_ns": str(epoch_ns),
+            **dict(scenario.metadata),
         })
         gains_t = tuple(float(g) for g in result.gains)
         w.add_metadata("shearer.truth", {
@@ -137,7 +140,8 @@ def write_log(scenario: Scenario, params: ShearerParams, out_path: str | os.Path
                                                 strict=True)), sort_keys=True),
         })
     return SimulationSummary(path, scenario.name, scenario.seed, scenario.duration_s, count,
-                             tuple(events), (gains_t[0], gains_t[1], gains_t[2]))
+                             tuple(events), (gains_t[0], gains_t[1], gains_t[2]),
+                             result.final_wear)
 
 
 def simulate(scenario: str, duration_s: float | None, seed: int, params: ShearerParams,

@@ -123,6 +123,12 @@ class Scenario:
     pick_failures: tuple[PickFailure, ...] = ()
     description: str = ""
     turnarounds: tuple[float, ...] = field(default=())
+    #: each drum's pick wear at the start, 0..1 (a shift of a sequence: sim.sequence)
+    initial_wear: tuple[float, float] = (0.0, 0.0)
+    #: start after ``[simulation].start_epoch_s`` [s] (a later shift of a sequence)
+    start_offset_s: float = 0.0
+    #: extra ``shearer.scenario`` metadata (key, value), e.g. the place in a sequence
+    metadata: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
         if not self.commands or self.commands[0].t_s > 0.0:
