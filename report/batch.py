@@ -357,7 +357,7 @@ def run_log(task: LogTask) -> LogOutcome:
     """
     started = time.perf_counter()
     log_dir = task.log_dir
-    base = {"log": str(task.log), "name": task.name, "fingerprint": task.fingerprint}
+    log, name, fp = str(task.log), task.name, task.fingerprint
     try:
         log_dir.mkdir(parents=True, exist_ok=True)
         _clear_unfinished(log_dir)
@@ -368,8 +368,8 @@ def run_log(task: LogTask) -> LogOutcome:
         result = make_report(task.log, options)
     except Exception as err:  # a log's failure is its outcome
         code = exit_code_of(err)
-        return LogOutcome(**base, outcome=_outcome_of_code(code), code=code,
-                          error=_one_line(err), wall_s=time.perf_counter() - started)
+        return LogOutcome(log, name, _outcome_of_code(code), code, error=_one_line(err),
+                          wall_s=time.perf_counter() - started, fingerprint=fp)
     outcome, code = "done", 0
     if result.diverged:
         outcome, code = "diverged", 5
@@ -393,11 +393,11 @@ def run_log(task: LogTask) -> LogOutcome:
         _write_atomic(log_dir / MANIFEST, json.dumps(manifest, indent=1).encode())
     except Exception as err:
         code = exit_code_of(err)
-        return LogOutcome(**base, outcome="failed", code=code, error=_one_line(err),
-                          wall_s=time.perf_counter() - started)
-    return LogOutcome(**base, outcome=outcome, code=code, warnings=result.warnings,
-                      events=events, failed_kinds=result.failed_kinds,
-                      wall_s=time.perf_counter() - started)
+        return LogOutcome(log, name, "failed", code, error=_one_line(err),
+                          wall_s=time.perf_counter() - started, fingerprint=fp)
+    return LogOutcome(log, name, outcome, code, warnings=result.warnings, events=events,
+                      failed_kinds=result.failed_kinds, wall_s=time.perf_counter() - started,
+                      fingerprint=fp)
 
 
 def read_manifest(log_dir: Path) -> dict[str, Any] | None:
@@ -487,7 +487,7 @@ def _run_dask(tasks: list[LogTask], client: Any, on_done: Callable[[LogOutcome],
 
     futures = {client.submit(run_log, t, pure=False, key=f"shearer-batch-{t.name}-"
                              f"{os.urandom(6).hex()}"): t for t in tasks}
-    for fut in as_completed(futures):
+    for fut in as_completed(futures):  # type: ignore[no-untyped-call]
         t = futures[fut]
         try:
             outcome = fut.result()
@@ -509,15 +509,15 @@ def _client(jobs: int, scheduler: str | None) -> Any:
 
     if scheduler is not None:
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout="10s")  # type: ignore[no-untyped-call]
         except OSError as err:
             raise ReportUsageError(f"--scheduler {scheduler}: cannot connect ({err})") from err
         with client:
             yield client
         return
-    with LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                      host="127.0.0.1", dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+    cluster = LocalCluster(n_workers=jobs, threads_per_worker=1,  # type: ignore[no-untyped-call]
+                           processes=True, host="127.0.0.1", dashboard_address=None)
+    with cluster, Client(cluster) as client:  # type: ignore[no-untyped-call]
         yield client
 
 

@@ -22,7 +22,6 @@ carried in: what happened before the set is not known.
 
 from __future__ import annotations
 
-import datetime as _dt
 import html
 import io
 import json
@@ -272,8 +271,8 @@ def _picks_figure(rows: list[dict[str, Any]], maint: list[str | None]) -> bytes:
         top = 1
         for j, d in enumerate(DRUMS):
             cum = np.cumsum(consumed(rows, maint, d))
-            top = max(top, int(cum.max()) if cum.size else 0,
-                      max(r[f"lost_picks_{d}"] for r in rows))
+            missing = max(r[f"lost_picks_{d}"] for r in rows)
+            top = max(top, int(cum.max()) if cum.size else 0, missing)
             # the total after each shift, flat across it
             ax.step(np.r_[x - 0.5, x[-1] + 0.5], np.r_[cum, cum[-1]], where="post",
                     color=DRUM_COLOURS[d], lw=2, label=f"{d} drum: picks lost, accumulated")

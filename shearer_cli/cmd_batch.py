@@ -139,15 +139,17 @@ def _print_table(result: BatchResult) -> None:
 
     console = Console()
     table = Table(show_header=True, header_style="bold")
-    for col in ("log", "outcome", "code", "lost picks", "out of seam", "time", "error"):
-        table.add_column(col)
+    for col in ("log", "outcome", "code", "lost picks", "out of seam", "time"):
+        table.add_column(col, no_wrap=True)
+    table.add_column("error", overflow="fold")
     for o in result.outcomes:
         outcome = o.outcome if o.previous is None else f"skipped ({o.previous})"
+        error = (o.error or "").removeprefix(f"{o.log}: ")
         table.add_row(escape(o.name), outcome, str(o.code),
                       str(o.events.get("pick_failure", "-")),
                       str(o.events.get("out_of_seam", "-")),
                       "-" if o.outcome == "skipped" else f"{o.wall_s:.0f} s",
-                      escape(o.error or ""))
+                      escape(error))
     console.print(table)
     counts = ", ".join(f"{n} {k}" for k, n in result.document["counts"].items() if n)
     console.print(escape(f"{len(result.outcomes)} logs: {counts}; "
