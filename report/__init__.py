@@ -12,7 +12,9 @@ One entry point, :func:`make_report` (what the CLI calls), over small modules:
 - :mod:`report.stats`: statistics per revolution, face bin, pass and shift;
 - :mod:`report.scoring`: recall, precision, latency against a simulated log's truth;
 - :mod:`report.figures`, :mod:`report.document`: PNG figures, HTML page;
-- :mod:`report.errors`: :class:`ReportError` (exit code 3) and its kin.
+- :mod:`report.errors`: :class:`ReportError` (exit code 3) and its kin;
+- :mod:`report.batch`: many logs, one report each, resumable, in-process or on Dask
+  (what `shearer batch` calls); :mod:`report.trend`: the set's tables and trend page.
 """
 
 from __future__ import annotations
