@@ -306,11 +306,18 @@ def exit_code_of(err: BaseException) -> int:
 
 
 def _one_line(err: BaseException) -> str:
+    """The error's first line; an operating-system error as ``file: reason``, and one that
+    is none of the library's prefixed with its type (a defect, to be reported)."""
+    from estimator.errors import EstimatorError
+    from formats.errors import FormatError
+    from model.errors import ModelError
+
     text = str(err).splitlines()[0] if str(err) else ""
-    if isinstance(err, OSError) and err.filename and err.strerror:
-        text = f"{err.filename}: {err.strerror}"
-    known = exit_code_of(err) != 3 or isinstance(err, ReportError | OSError | ValueError)
-    return text if known and text else f"{type(err).__name__}: {text}"
+    if isinstance(err, ReportError | FormatError | EstimatorError | ModelError) and text:
+        return text
+    if isinstance(err, OSError):
+        return f"{err.filename}: {err.strerror}" if err.filename else str(err.strerror or err)
+    return f"{type(err).__name__}: {text}"
 
 
 def _outcome_of_code(code: int) -> str:
@@ -445,6 +452,8 @@ def plan_batch(logs: list[Path], options: BatchOptions
 
     params = load_params(options.params_path)
     out_dir = options.out_dir.resolve()
+    # absolute: a worker need not share this process's working directory
+    params_path = None if options.params_path is None else options.params_path.resolve()
     cal_source = "nominal" if options.calibration_path is None else str(options.calibration_path)
     tasks: list[LogTask] = []
     skipped: list[LogOutcome] = []
@@ -460,7 +469,7 @@ def plan_batch(logs: list[Path], options: BatchOptions
             failed.append(LogOutcome(str(log), name, "failed", 3,
                                      error=f"{log}: {err.strerror or 'cannot be read'}"))
             continue
-        task = LogTask(log, name, out_dir, _fingerprint(key), key, options.params_path,
+        task = LogTask(log, name, out_dir, _fingerprint(key), key, params_path,
                        options.strain_gains, cal_source, options.design, options.fail_on,
                        options.figures)
         done = None if options.force else _still_done(task)

@@ -50,6 +50,13 @@ def report(
     params: Annotated[Path | None, typer.Option(
         "--params", dir_okay=False, show_default=False,
         help="Machine parameter file (TOML); the built-in defaults without it.")] = None,
+    calibration: Annotated[Path | None, typer.Option(
+        "--calibration", dir_okay=False, show_default=False,
+        help="Strain-gauge calibration (TOML from `shearer calibrate`) for the estimate made "
+        "from a log; nominal gains without it.")] = None,
+    design: Annotated[str, typer.Option(
+        "--design", help="Shaping-filter design of the estimate made from a log (see "
+        "`shearer estimate`).")] = "harmonic7-odd",
     force: Annotated[bool, typer.Option("--force", help="Replace existing outputs.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q",
                                         help="No progress bar, no summary.")] = False,
@@ -66,8 +73,14 @@ def report(
     stem = input_path.name.removesuffix(".parquet").removesuffix(".mcap")
     target = out_dir if out_dir is not None else Path.cwd() / f"{stem}.report"
     with library_errors():
+        gains, source = None, "nominal"
+        if calibration is not None:
+            from calibrate.calibration_file import read_calibration
+
+            gains, source = read_calibration(calibration).gains, str(calibration)
         options = ReportOptions(out_dir=target, log=log, params_path=params, overwrite=force,
-                                fail_on=kinds)
+                                fail_on=kinds, design=design, strain_gains=gains,
+                                calibration_source=source)
         is_log = input_path.suffix.lower() == ".mcap"
         with progress("estimate", 1.0, quiet=quiet or json_out or not is_log) as bar:
             result = make_report(input_path, options, progress=bar)

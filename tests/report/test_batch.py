@@ -10,8 +10,11 @@ import json
 import os
 import shutil
 import signal
+import subprocess
+import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -245,3 +248,51 @@ def test_dask_cluster_survives_a_killed_worker(tmp_path: Path, tiny_logs: list[P
     assert [r["outcome"] for r in doc["logs"]] == ["done"] * 4
     for name in ("a", "b", "c", "d"):
         _whole(out / name)
+
+
+def _kill_when(cmd: list[str], ready: Callable[[], bool], env: dict[str, str]) -> None:
+    proc = subprocess.Popen([sys.executable, "-c", "from shearer_cli.main import app; app()",
+                             *cmd], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 300.0
+        while proc.poll() is None and not ready() and time.monotonic() < deadline:
+            time.sleep(0.02)
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+MOMENTS = {
+    # in the middle of the first log (its directory there, no manifest yet)
+    "first log": lambda out: (out / "a").is_dir() and not (out / "a" / MANIFEST).exists(),
+    # the first log done, the second under way
+    "between logs": lambda out: (out / "a" / MANIFEST).exists(),
+    # the second log's estimate written, its report not yet
+    "second report": lambda out: (out / "b" / "estimate.parquet").exists(),
+}
+
+
+@pytest.mark.parametrize("moment", ["first log", "between logs", "second report"])
+def test_killed_and_resumed_gives_the_same_outputs(tmp_path: Path, tiny_logs: list[Path],
+                                                   moment: str) -> None:
+    """A `shearer batch` process killed (SIGKILL) at a moment, then run again: the same
+    outputs as an uninterrupted batch."""
+    logs = _logs_dir(tmp_path, tiny_logs[:2])
+    whole, out = tmp_path / "whole", tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    run_batch([logs], BatchOptions(out_dir=whole))
+    _kill_when(["batch", str(logs), "-o", str(out), "-j", "1", "-q"],
+               lambda: MOMENTS[moment](out), env)
+    assert not (out / "batch.json").exists(), "the batch ended before it was killed"
+    resumed = run_batch([logs], BatchOptions(out_dir=out))
+    assert {o.outcome for o in resumed.outcomes} <= {"done", "skipped"}
+    for name in ("a", "b"):
+        _whole(out / name)
+        mine, ref = _comparable(out / name), _comparable(whole / name)
+        for doc, d in ((mine, out), (ref, whole)):   # paths name the batch directory
+            doc["report.json"] = json.loads(json.dumps(doc["report.json"]).replace(
+                str(d), "DIR"))
+            doc["report.html"] = doc["report.html"].replace(  # type: ignore[attr-defined]
+                str(d).encode(), b"DIR")
+        assert mine == ref, name
