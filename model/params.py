@@ -9,6 +9,7 @@ reports the file, the key and the line of anything wrong.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import math
 import re
@@ -24,6 +25,7 @@ from .errors import ParamsError
 
 __all__ = [
     "FORMAT_VERSION",
+    "MAX_SETTINGS_FILE_BYTES",
     "AccelerometerParams",
     "ArmParams",
     "ChassisParams",
@@ -38,34 +40,74 @@ __all__ = [
     "HydraulicsParams",
     "SeamParams",
     "SensorParams",
+    "SensorToleranceParams",
     "ShearerParams",
     "ShiftParams",
     "SimulationParams",
     "SkidParams",
     "StrainParams",
+    "TemperatureParams",
+    "ToleranceParams",
+    "Transducer",
     "default_params_path",
     "load_params",
+    "read_settings_file",
 ]
 
-#: The parameter-file layout this code reads.
-FORMAT_VERSION = 2
+#: The parameter-file layout this code writes and reads.
+FORMAT_VERSION = 3
+#: Older layouts it still reads: version 2 has no [tolerance], [sensor_tolerance] or
+#: [temperature] (the built-in ones stand in for them, see :func:`load_params`).
+READABLE_VERSIONS = (2, 3)
+#: The sections version 3 added.
+_V3_SECTIONS = ("tolerance", "sensor_tolerance", "temperature")
 
 Constraint = Literal["positive", "nonnegative", "fraction", "any", "count"]
 
+#: Largest parameter or calibration file read [bytes]: the shipped parameter file is
+#: about 10 kB; a file a hundred times that is not one, and reading stops there rather
+#: than filling memory.
+MAX_SETTINGS_FILE_BYTES = 1 << 20
 
-def _p(constraint: Constraint = "positive", doc: str = "") -> Any:
-    """A dataclass field carrying its validity constraint and description."""
-    return field(metadata={"constraint": constraint, "doc": doc})
+# Physical ranges (lo, hi, why) of the values whose absurd settings would otherwise
+# exhaust memory or time, or turn the physics meaningless, before any check saw them.
+GRAVITY_RANGE = (9.7, 9.9, "gravity at the Earth's surface or in a mine")
+FRICTION_RANGE = (0.0, 1.0, "skid friction on conveyor pans is 0.1 to 0.6")
+DRUM_DIAMETER_RANGE = (0.5, 4.0, "shearer drums are 0.9 to 2.7 m")
+WEB_RANGE = (0.2, 2.0, "shearer webs are 0.5 to 1.2 m")
+LINES_RANGE = (1, 64, "a drum carries a few dozen cutting lines; its picks are modelled "
+                      "one by one")
+DRUM_SPEED_RANGE = (0.5, 20.0, "drums turn at 20 to 60 rpm, 2 to 6 rad/s")
+SEAM_HEIGHT_RANGE = (0.5, 8.0, "longwall seams are 1 to 6 m high")
+FACE_LENGTH_RANGE = (10.0, 1000.0, "longwall faces are 100 to 450 m; the simulated face "
+                                   "is a grid along it")
+SIM_STEP_RANGE = (1e-5, 1e-2, "the simulator's cost grows as 1/step; above 10 ms its RK4 "
+                              "step is longer than the skid contact's period")
+SIM_BLOCK_RANGE = (0.1, 600.0, "the samples of a block are held in memory")
+RATE_RANGE = (0.1, 10_000.0, "no sensor of the machine samples above 10 kHz; logs grow "
+                             "with the rate")
+GRID_STEP_RANGE = (1e-3, 1.0, "the geology grid holds face_length / grid_step points")
+SHIFT_RANGE = (1.0, 86_400.0, "a shift is up to 12 h; an 8-hour log is 3.7 GB")
+
+
+def _p(constraint: Constraint = "positive", doc: str = "", *,
+       within: tuple[float, float, str] | None = None) -> Any:
+    """A dataclass field carrying its validity constraint and description.
+
+    ``within`` is ``(lo, hi, why)``: the physical range of the value, inclusive, and
+    the reason for it. A value outside is refused (a unit error, a typo, or a size
+    that would exhaust memory or time before any physics could be wrong).
+    """
+    return field(metadata={"constraint": constraint, "doc": doc, "within": within})
 
 
 def _check(obj: object) -> None:
     for f in fields(obj):  # type: ignore[arg-type]
         value = getattr(obj, f.name)
         kind: Constraint = f.metadata.get("constraint", "any")
-        if kind == "count":
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"{f.name} must be a whole number >= 1, got {value!r}")
-            continue
+        if kind == "count" and (not isinstance(value, int) or isinstance(value, bool)
+                                or value < 1):
+            raise ValueError(f"{f.name} must be a whole number >= 1, got {value!r}")
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ValueError(f"{f.name} must be a number, got {value!r}")
         if not math.isfinite(value):
@@ -76,6 +118,10 @@ def _check(obj: object) -> None:
             raise ValueError(f"{f.name} must be >= 0, got {value!r}")
         if kind == "fraction" and not 0 <= value <= 1:
             raise ValueError(f"{f.name} must lie in [0, 1], got {value!r}")
+        within = f.metadata.get("within")
+        if within is not None and not within[0] <= value <= within[1]:
+            lo, hi, why = within
+            raise ValueError(f"{f.name} must lie in [{lo:g}, {hi:g}] ({why}), got {value!r}")
 
 
 class _Section:
@@ -112,8 +158,8 @@ class ArmParams(_Section):
 
 @dataclass(frozen=True, slots=True)
 class EnvironmentParams(_Section):
-    g: float = _p(doc="gravity [m/s^2]")
-    mu: float = _p("nonnegative", "skid friction coefficient [-]")
+    g: float = _p(doc="gravity [m/s^2]", within=GRAVITY_RANGE)
+    mu: float = _p("nonnegative", "skid friction coefficient [-]", within=FRICTION_RANGE)
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,16 +182,20 @@ class StrainParams(_Section):
     def as_array(self) -> np.ndarray:
         return np.array([self.K_eps_c, self.K_eps_l, self.K_eps_r])
 
+    def gains(self) -> tuple[float, float, float]:
+        """``(K_eps_c, K_eps_l, K_eps_r)``."""
+        return (self.K_eps_c, self.K_eps_l, self.K_eps_r)
+
 
 @dataclass(frozen=True, slots=True)
 class DrumParams(_Section):
-    diameter: float = _p(doc="pick-tip diameter [m]")
-    web: float = _p(doc="web depth [m]")
-    vane_lines: int = _p("count", "vane cutting lines")
-    ring_lines: int = _p("count", "end-ring cutting lines")
+    diameter: float = _p(doc="pick-tip diameter [m]", within=DRUM_DIAMETER_RANGE)
+    web: float = _p(doc="web depth [m]", within=WEB_RANGE)
+    vane_lines: int = _p("count", "vane cutting lines", within=LINES_RANGE)
+    ring_lines: int = _p("count", "end-ring cutting lines", within=LINES_RANGE)
     ring_fraction: float = _p("fraction", "share of the web cut by the end ring")
     vane_wrap: float = _p("nonnegative", "vane wrap angle over the web [rad]")
-    speed: float = _p(doc="nominal drum speed under load [rad/s]")
+    speed: float = _p(doc="nominal drum speed under load [rad/s]", within=DRUM_SPEED_RANGE)
 
     @property
     def radius(self) -> float:
@@ -168,8 +218,8 @@ class CuttingParams(_Section):
 
 @dataclass(frozen=True, slots=True)
 class SeamParams(_Section):
-    height: float = _p(doc="seam height [m]")
-    face_length: float = _p(doc="face length [m]")
+    height: float = _p(doc="seam height [m]", within=SEAM_HEIGHT_RANGE)
+    face_length: float = _p(doc="face length [m]", within=FACE_LENGTH_RANGE)
 
 
 @dataclass(frozen=True, slots=True)
@@ -219,25 +269,25 @@ class SkidParams(_Section):
 @dataclass(frozen=True, slots=True)
 class SensorParams(_Section):
     gyro_density: float = _p()
-    gyro_rate: float = _p()
+    gyro_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     accel_density: float = _p()
-    accel_rate: float = _p()
+    accel_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     ins_velocity_sd: float = _p()
-    ins_rate: float = _p()
+    ins_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     haulage_speed_sd: float = _p()
     haulage_force_sd: float = _p()
-    haulage_rate: float = _p()
+    haulage_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     drum_speed_sd: float = _p()
     drum_angle_sd: float = _p()
     drive_torque_sd: float = _p()
-    cutter_rate: float = _p()
+    cutter_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     cylinder_moment_sd: float = _p()
     arm_angle_sd: float = _p()
-    hydraulics_rate: float = _p()
+    hydraulics_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     inclinometer_density: float = _p()
-    inclinometer_rate: float = _p()
+    inclinometer_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     strain_sd: float = _p(doc="[microstrain]")
-    strain_rate: float = _p()
+    strain_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
 
     @property
     def gyro_sd(self) -> float:
@@ -252,6 +302,163 @@ class SensorParams(_Section):
         return self.inclinometer_density * math.sqrt(self.inclinometer_rate)
 
 
+def _tol(scale: Literal["relative", "absolute"], doc: str) -> Any:
+    """A tolerance field: a 1-sigma relative to the nominal value, or in SI units."""
+    return field(metadata={"constraint": "nonnegative", "doc": doc, "scale": scale})
+
+
+@dataclass(frozen=True, slots=True)
+class ToleranceParams(_Section):
+    """How far a real machine is from its catalogue figures: one standard deviation each.
+
+    physics.md "The machine as it is, not as the catalogue says". A ``relative`` field
+    is a fraction of the nominal value, an ``absolute`` one is in metres. The skid
+    friction is a range, not a sigma: along the face and over a shift it takes values in
+    ``[mu_min, mu_max]`` with its median at ``[environment].mu`` (see :meth:`mu_sd`).
+    """
+
+    M_c: float = _tol("relative", "chassis mass [-]")
+    M_a: float = _tol("relative", "arm + drum mass [-]")
+    J_c: float = _tol("relative", "chassis inertia [-]")
+    J_a: float = _tol("relative", "arm inertia [-]")
+    J_d: float = _tol("relative", "cutter drive inertia [-]")
+    M_h: float = _tol("relative", "haulage drive reflected mass [-]")
+    P: float = _tol("absolute", "pivot offset [m]")
+    Q: float = _tol("absolute", "pivot offset [m]")
+    L_r: float = _tol("absolute", "pivot to drum axis [m]")
+    S_s: float = _tol("absolute", "CM to skids [m]")
+    R_s: float = _tol("absolute", "CM to skids [m]")
+    R_h: float = _tol("absolute", "CM to sprocket [m]")
+    L_theta: float = _tol("relative", "pivot to drum axis, tangential [-]")
+    K_r: float = _tol("relative", "pivot to arm CM, radial [-]")
+    K_theta: float = _tol("relative", "pivot to arm CM, tangential [-]")
+    mu_min: float = _p("nonnegative", "least skid friction along the face [-]")
+    mu_max: float = _p("positive", "largest skid friction along the face [-]")
+    mu_length: float = _p("positive", "correlation length of the friction along the face [m]")
+    mu_drift_share: float = _p("fraction", "share of the friction's variation that drifts "
+                                           "over time rather than along the face [-]")
+    mu_drift_time: float = _p("positive", "correlation time of the drift [s]")
+
+    def __post_init__(self) -> None:
+        _check(self)
+        if not self.mu_min < self.mu_max:
+            raise ValueError(f"mu_max must exceed mu_min ({self.mu_min!r}), got "
+                             f"{self.mu_max!r}")
+
+    @staticmethod
+    def parameter_names() -> tuple[str, ...]:
+        """The rigid-body parameters that carry a tolerance (``mu`` aside)."""
+        return tuple(f.name for f in fields(ToleranceParams) if "scale" in f.metadata)
+
+    def sd(self, name: str, nominal: float) -> float:
+        """1-sigma of parameter ``name`` in SI units, given its nominal value."""
+        f = next(f for f in fields(self) if f.name == name and "scale" in f.metadata)
+        value = float(getattr(self, name))
+        return value * abs(nominal) if f.metadata["scale"] == "relative" else value
+
+    def mu_latent_mean(self, mu_nominal: float) -> float:
+        r"""The mean ``m`` of the unit Gaussian ``Z`` behind the friction field.
+
+        The friction is :math:`\mu = \mu_{min} + (\mu_{max} - \mu_{min}) \Phi(Z)`,
+        :math:`Z \sim N(m, 1)`, so it stays inside the range and its median is the
+        nominal value: :math:`m = \Phi^{-1}((\mu - \mu_{min}) / (\mu_{max} - \mu_{min}))`.
+        """
+        from statistics import NormalDist
+
+        share = (mu_nominal - self.mu_min) / (self.mu_max - self.mu_min)
+        return NormalDist().inv_cdf(share)
+
+    def mu_sd(self, mu_nominal: float) -> float:
+        """Standard deviation of the friction about the field's distribution (quadrature)."""
+        m = self.mu_latent_mean(mu_nominal)
+        z, w = np.polynomial.hermite_e.hermegauss(64)
+        w = w / w.sum()
+        phi = np.array([0.5 * (1.0 + math.erf((m + zi) / math.sqrt(2.0))) for zi in z])
+        mu = self.mu_min + (self.mu_max - self.mu_min) * phi
+        mean = float(w @ mu)
+        return float(math.sqrt(w @ (mu - mean) ** 2))
+
+
+@dataclass(frozen=True, slots=True)
+class SensorToleranceParams(_Section):
+    """Transducer errors beyond white noise: gains, zeros, biases, drift (1-sigma each).
+
+    physics.md "The machine as it is" and domain-facts.md section 6. Zeros of the drive
+    torques, haulage forces and cylinder moments are fractions of their full scale; the
+    rest is SI (rad, m/s^2, rad/s) or microstrain as named. The strain gains' tolerance
+    is ``[faults].strain_gain_sd`` (it predates this section).
+    """
+
+    drive_torque_fs: float = _p(doc="drive torque full scale at the drum [N m]")
+    drive_torque_gain: float = _p("nonnegative", "gain error [-]")
+    drive_torque_zero: float = _p("nonnegative", "zero error [of full scale]")
+    haulage_force_fs: float = _p(doc="haulage force full scale per drive [N]")
+    haulage_force_gain: float = _p("nonnegative", "gain error [-]")
+    haulage_force_zero: float = _p("nonnegative", "zero error [of full scale]")
+    cylinder_moment_fs: float = _p(doc="cylinder moment full scale [N m]")
+    cylinder_moment_gain: float = _p("nonnegative", "gain error [-]")
+    cylinder_moment_zero: float = _p("nonnegative", "zero error [of full scale]")
+    cylinder_seal: float = _p("nonnegative", "seal friction against the ram motion "
+                                             "[of full scale]")
+    seal_speed: float = _p(doc="ram speed over which the seal friction reverses [rad/s]")
+    arm_angle_zero: float = _p("nonnegative", "arm angle zero error [rad]")
+    inclinometer_zero: float = _p("nonnegative", "inclinometer zero error [rad]")
+    accel_bias: float = _p("nonnegative", "accelerometer bias at the ambient "
+                                          "temperature [m/s^2]")
+    accel_scale: float = _p("nonnegative", "accelerometer scale error [-]")
+    accel_tempco: float = _p("nonnegative", "accelerometer offset tempco [m/s^2/K]")
+    gyro_bias: float = _p("nonnegative", "gyro bias [rad/s]")
+    strain_zero: float = _p("nonnegative", "strain zero after installation [microstrain]")
+    strain_tempco_min: float = _p("nonnegative", "least thermal drift of a strain zero "
+                                                 "[microstrain/K]")
+    strain_tempco_max: float = _p("nonnegative", "largest thermal drift [microstrain/K]")
+
+    def __post_init__(self) -> None:
+        _check(self)
+        if self.strain_tempco_max < self.strain_tempco_min:
+            raise ValueError(f"strain_tempco_max must be >= strain_tempco_min "
+                             f"({self.strain_tempco_min!r}), got {self.strain_tempco_max!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class TemperatureParams(_Section):
+    """The machine's temperature over a shift: a first-order thermal model.
+
+    physics.md: 15 deg C rising to 35 deg C while cutting, falling in stops. The
+    temperature relaxes with ``time_constant`` towards ``cutting`` while a cutter drive
+    runs and towards ``ambient`` otherwise; a log starts at ``ambient``.
+    """
+
+    ambient: float = _p("any", "ambient (and start) temperature [deg C]")
+    cutting: float = _p("any", "temperature the machine approaches while cutting [deg C]")
+    time_constant: float = _p(doc="heating and cooling time constant [s]")
+
+
+@dataclass(frozen=True, slots=True)
+class ParameterTolerance:
+    """A physical parameter as the estimator knows it: nominal value and 1-sigma (SI)."""
+
+    name: str
+    nominal: float
+    sd: float
+
+
+@dataclass(frozen=True, slots=True)
+class Transducer:
+    """A logged transducer's error beyond its white noise, one standard deviation each.
+
+    ``gain_sd`` is a fraction of the reading; ``zero_sd`` is in the channel's SI unit
+    (``unit``; strain in microstrain as logged). ``drift_sd`` is the zero's drift per
+    kelvin of machine temperature (same unit per K; 0 where none is modelled).
+    """
+
+    name: str
+    unit: str
+    gain_sd: float
+    zero_sd: float
+    drift_sd: float = 0.0
+
+
 # --- simulator-only sections (sim/); the estimator and calibration never read them ---
 
 
@@ -259,9 +466,11 @@ class SensorParams(_Section):
 class SimulationParams(_Section):
     """Integration and recording (sim/: step justified in :mod:`sim._kernels`)."""
 
-    step: float = _p(doc="fixed integration step [s]")
-    block: float = _p(doc="simulated time integrated per compiled call, then logged [s]")
-    truth_rate: float = _p(doc="rate of the /truth/forces and /truth/state channels [Hz]")
+    step: float = _p(doc="fixed integration step [s]", within=SIM_STEP_RANGE)
+    block: float = _p(doc="simulated time integrated per compiled call, then logged [s]",
+                      within=SIM_BLOCK_RANGE)
+    truth_rate: float = _p(doc="rate of the /truth/forces and /truth/state channels [Hz]",
+                           within=RATE_RANGE)
     start_epoch_s: float = _p("nonnegative", "log time of t = 0, UTC seconds since 1970")
 
 
@@ -269,7 +478,8 @@ class SimulationParams(_Section):
 class GeologyParams(_Section):
     """The face the simulator cuts: pans, horizons, out-of-seam bands (physics.md)."""
 
-    grid_step: float = _p(doc="along-face resolution of horizons and hardness [m]")
+    grid_step: float = _p(doc="along-face resolution of horizons and hardness [m]",
+                          within=GRID_STEP_RANGE)
     pan_height: float = _p(doc="skid contact (pan top) above the mining floor [m]")
     pan_length: float = _p(doc="conveyor pan length [m]")
     pan_step_sd: float = _p("nonnegative", "vertical misalignment at pan joints, sd [m]")
@@ -315,7 +525,7 @@ class FaultParams(_Section):
 class ShiftParams(_Section):
     """Structure of a production shift (physics.md "A shift", domain-facts 1.3)."""
 
-    duration: float = _p(doc="shift length [s]")
+    duration: float = _p(doc="shift length [s]", within=SHIFT_RANGE)
     snake_length: float = _p(doc="sump-in snake length [m]")
     turnaround_min: float = _p(doc="[s]")
     turnaround_max: float = _p(doc="[s]")
@@ -341,6 +551,9 @@ _SECTIONS: dict[str, type[_Section]] = {
     "hydraulics": HydraulicsParams,
     "skids": SkidParams,
     "sensors": SensorParams,
+    "tolerance": ToleranceParams,
+    "sensor_tolerance": SensorToleranceParams,
+    "temperature": TemperatureParams,
     "simulation": SimulationParams,
     "geology": GeologyParams,
     "drives": DrivesParams,
@@ -368,6 +581,9 @@ class ShearerParams:
     hydraulics: HydraulicsParams
     skids: SkidParams
     sensors: SensorParams
+    tolerance: ToleranceParams
+    sensor_tolerance: SensorToleranceParams
+    temperature: TemperatureParams
     simulation: SimulationParams
     geology: GeologyParams
     drives: DrivesParams
@@ -387,6 +603,50 @@ class ShearerParams:
         for name in _SECTIONS:
             out[name] = dataclasses.asdict(getattr(self, name))
         return out
+
+    def parameter_tolerances(self) -> dict[str, ParameterTolerance]:
+        """Each uncertain physical parameter: nominal value and 1-sigma, SI.
+
+        The rigid-body parameters of ``[tolerance]`` (chassis and arm) and the skid
+        friction ``mu`` (its sd over the face's friction field, :meth:`ToleranceParams.mu_sd`).
+        """
+        tol = self.tolerance
+        out: dict[str, ParameterTolerance] = {}
+        for name in tol.parameter_names():
+            section = self.chassis if hasattr(self.chassis, name) else self.arm
+            nominal = float(getattr(section, name))
+            out[name] = ParameterTolerance(name, nominal, tol.sd(name, nominal))
+        mu = self.environment.mu
+        out["mu"] = ParameterTolerance("mu", mu, tol.mu_sd(mu))
+        return out
+
+    def transducer_tolerances(self) -> dict[str, Transducer]:
+        """Each kind of logged transducer: gain sd (fraction), zero sd and drift sd (SI).
+
+        Kinds: ``drive_torque``, ``haulage_force``, ``cylinder_moment``, ``arm_angle``,
+        ``inclinometer``, ``accelerometer``, ``gyro``, ``strain``. The cylinder moment's
+        seal friction (a fixed ``[sensor_tolerance].cylinder_seal`` of full scale against
+        the ram motion) and the accelerometers' drift (per K) are the named fields.
+        """
+        st = self.sensor_tolerance
+        # a strain zero's drift magnitude is uniform in [min, max] with a random sign
+        lo, hi = st.strain_tempco_min, st.strain_tempco_max
+        strain_drift = math.sqrt((lo * lo + lo * hi + hi * hi) / 3.0)
+        return {
+            "drive_torque": Transducer("drive_torque", "N m", st.drive_torque_gain,
+                                       st.drive_torque_zero * st.drive_torque_fs),
+            "haulage_force": Transducer("haulage_force", "N", st.haulage_force_gain,
+                                        st.haulage_force_zero * st.haulage_force_fs),
+            "cylinder_moment": Transducer("cylinder_moment", "N m", st.cylinder_moment_gain,
+                                          st.cylinder_moment_zero * st.cylinder_moment_fs),
+            "arm_angle": Transducer("arm_angle", "rad", 0.0, st.arm_angle_zero),
+            "inclinometer": Transducer("inclinometer", "rad", 0.0, st.inclinometer_zero),
+            "accelerometer": Transducer("accelerometer", "m/s^2", st.accel_scale,
+                                        st.accel_bias, st.accel_tempco),
+            "gyro": Transducer("gyro", "rad/s", 0.0, st.gyro_bias),
+            "strain": Transducer("strain", "microstrain", self.faults.strain_gain_sd,
+                                 st.strain_zero, strain_drift),
+        }
 
     def plant_vector(self) -> np.ndarray:
         """The rigid-body constants packed for compiled kernels (see :mod:`model.plant`)."""
@@ -451,6 +711,11 @@ def _build(cls: type[T], table: Any, section: str, path: str, text: str) -> T:
         raise ParamsError(f"{where}: [{section}].{err}{at}") from err
 
 
+@functools.cache
+def _builtin() -> ShearerParams:
+    return load_params(None)
+
+
 def load_params(path: str | Path | None = None) -> ShearerParams:
     """Load and validate a parameter file (the shipped defaults when ``path`` is None).
 
@@ -460,41 +725,92 @@ def load_params(path: str | Path | None = None) -> ShearerParams:
         The file is missing or unreadable, is not TOML, has the wrong
         ``format_version``, misses a key, has an unknown key, or holds an invalid
         value. The message names the file, the key and the line.
+
+    Notes
+    -----
+    A version-2 file (before the tolerances) still loads: its ``[tolerance]``,
+    ``[sensor_tolerance]`` and ``[temperature]`` are the built-in file's.
     """
     file = Path(path) if path is not None else default_params_path()
     shown = str(file) if path is not None else "built-in parameters"
-    try:
-        text = file.read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise ParamsError(f"{file}: parameter file not found") from err
-    except IsADirectoryError as err:
-        raise ParamsError(f"{file}: is a directory, expected a parameter file") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise ParamsError(f"{file}: cannot read parameter file ({err})") from err
+    text = read_settings_file(file, "parameter file", ParamsError)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ParamsError(f"{file}: not valid TOML: {err}") from err
     version = data.get("format_version")
-    if version != FORMAT_VERSION:
-        raise ParamsError(
-            f"{file}: format_version is {version!r}, this shearer reads {FORMAT_VERSION}"
-        )
+    if version not in READABLE_VERSIONS:
+        readable = " or ".join(str(v) for v in READABLE_VERSIONS)
+        raise ParamsError(f"{file}: format_version is {version!r}, this shearer reads {readable}")
     name = data.get("name")
     if not isinstance(name, str):
         raise ParamsError(f"{file}: missing key name (a string)")
     unknown = [k for k in data if k not in _SECTIONS and k not in ("format_version", "name")]
+    if version < 3:
+        unknown += [k for k in _V3_SECTIONS if k in data]
     if unknown:
         line = _line_of(text, unknown[0], None)
+        newer = " (format_version 3 and later)" if unknown[0] in _V3_SECTIONS else ""
         raise ParamsError(
-            f"{file}: unknown section [{unknown[0]}]" + (f" (line {line})" if line else "")
+            f"{file}: unknown section [{unknown[0]}]{newer}" + (f" (line {line})" if line else "")
         )
     sections: dict[str, Any] = {}
     for section, cls in _SECTIONS.items():
+        if section not in data and version < 3 and section in _V3_SECTIONS:
+            # A version-2 file predates the tolerances: the built-in machine's stand in.
+            sections[section] = getattr(_builtin(), section)
+            continue
         if section not in data:
             raise ParamsError(f"{file}: missing section [{section}]")
         sections[section] = _build(cls, data[section], section, str(file), text)
+    tol, mu = sections["tolerance"], sections["environment"].mu
+    if not tol.mu_min < mu < tol.mu_max:
+        line = _line_of(text, "environment", "mu")
+        raise ParamsError(f"{file}: [environment].mu {mu!r} must lie inside [tolerance].mu_min.."
+                          f"mu_max ({tol.mu_min!r}..{tol.mu_max!r})"
+                          + (f", line {line}" if line else ""))
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
     return ShearerParams(
         name=name, format_version=version, source=shown, digest=digest, **sections
     )
+
+
+E = TypeVar("E", bound=Exception)
+
+
+def read_settings_file(path: Path, what: str, error: type[E]) -> str:
+    """The text of a small settings file (parameters, calibration), checked first.
+
+    Refused with ``error`` (naming ``path``): a missing file, a directory, anything but
+    a regular file (a FIFO or ``/dev/zero`` would block or never end, so they are
+    refused before they are opened), a file larger than
+    :data:`MAX_SETTINGS_FILE_BYTES`, and text that is not UTF-8.
+    """
+    import os
+    import stat
+
+    shown = os.fsdecode(path)
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError as err:
+        raise error(f"{shown}: {what} not found") from err
+    except OSError as err:
+        raise error(f"{shown}: cannot read {what} ({err.strerror or err})") from err
+    if stat.S_ISDIR(mode):
+        raise error(f"{shown}: is a directory, expected a {what}")
+    if not stat.S_ISREG(mode):
+        kind = ("a FIFO" if stat.S_ISFIFO(mode) else "a character device"
+                if stat.S_ISCHR(mode) else "not a regular file")
+        raise error(f"{shown}: {what} is {kind}, expected a regular file")
+    limit = MAX_SETTINGS_FILE_BYTES
+    try:
+        with open(path, "rb") as f:
+            data = f.read(limit + 1)
+    except OSError as err:
+        raise error(f"{shown}: cannot read {what} ({err.strerror or err})") from err
+    if len(data) > limit:
+        raise error(f"{shown}: larger than {limit} bytes, too large for a {what}")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise error(f"{shown}: cannot read {what} (not UTF-8 text: {err})") from err

@@ -50,31 +50,38 @@ def estimate(
     )] = EngineName.numba,
     step_s: Annotated[float, typer.Option(
         "--step", min=0.005, max=0.05,
-        help="Estimator step [s]; every sample is modelled at its own time.")] = 0.02,
+        help="Estimator step \\[s]; every sample is modelled at its own time.")] = 0.02,
     output: Annotated[Path | None, typer.Option(
         "-o", "--output",
-        help="Output prefix: writes PREFIX.parquet and PREFIX.mcap [default: the log's "
+        help="Output prefix: writes PREFIX.parquet and PREFIX.mcap \\[default: the log's "
         "stem plus .estimate, in the current directory].")] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace existing outputs.")] = False,
+    consider: Annotated[bool, typer.Option(
+        "--consider", help="Add the parameter file's tolerances (masses, geometry, friction, "
+        "transducer gains and zeros) to the sigmas; costs one more causal filter run per "
+        "uncertain constant.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Estimate F_n, F_x, F_y and T_c of both drums from the sensors of LOG."""
-    from estimator.pipeline import EstimateOptions, estimate_log
+    from estimator.pipeline import EstimateOptions, estimate_log, output_paths
+    from formats.atomic import check_paths, printable_path
     from model.params import load_params
 
     prefix = output if output is not None else Path.cwd() / f"{log.stem}.estimate"
     with library_errors():
+        check_paths([("log", log), ("parameter file", params),
+                     ("calibration file", calibration)], output_paths(prefix))
         machine = load_params(params)
         gains, source = None, "nominal"
         if calibration is not None:
             from calibrate.calibration_file import read_calibration
 
-            cal = read_calibration(calibration)
-            gains, source = cal.gains, str(calibration)
+            cal = read_calibration(calibration, nominal=machine.strain.gains())
+            gains, source = cal.gains, printable_path(calibration)
         try:
             options = EstimateOptions(design=design.value, smoother=smoother, dt=step_s,
                                       engine=engine.value, strain_gains=gains,
-                                      calibration_source=source)
+                                      calibration_source=source, consider=consider)
         except ValueError as err:
             fail(str(err), ExitCode.USAGE)
         with progress("estimate", 1.0, quiet=quiet) as bar:

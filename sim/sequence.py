@@ -36,6 +36,7 @@ from model.params import ShearerParams
 
 from .errors import ScenarioError
 from .geology import Band, random_bands
+from .machine import DEFAULT_MACHINE, draw_machine, ideal_machine
 from .recorder import SimulationSummary, write_log
 from .scenarios import PickFailure, Scenario, build_scenario
 
@@ -152,9 +153,11 @@ def first_state(params: ShearerParams, seed: int,
 
 def simulate_sequence(n_shifts: int, duration_s: float | None, seed: int,
                       params: ShearerParams, out_dir: str | os.PathLike[str], *,
+                      machine: int = DEFAULT_MACHINE, ideal: bool = False,
                       overwrite: bool = False, settings: SequenceSettings | None = None,
                       progress: ProgressFn | None = None) -> list[SimulationSummary]:
-    """Write ``n_shifts`` logs ``shift-01.mcap``, ... into ``out_dir`` (which must exist).
+    """Write ``n_shifts`` logs ``shift-01.mcap``, ... into ``out_dir`` (which must exist),
+    all of one machine (number ``machine`` drawn from ``params``, or the ideal one).
 
     ``progress(done_s, total_s)`` counts simulated time over the whole sequence. Raises
     what :func:`sim.recorder.write_log` raises; logs already written stay (each is
@@ -164,6 +167,7 @@ def simulate_sequence(n_shifts: int, duration_s: float | None, seed: int,
         raise ScenarioError(f"--shifts must be at least 1, got {n_shifts}")
     settings = settings or SequenceSettings()
     state = first_state(params, seed, settings)
+    world = ideal_machine(params) if ideal else draw_machine(params, machine)
     out = Path(out_dir)
     width = max(2, len(str(n_shifts)))
     summaries: list[SimulationSummary] = []
@@ -178,7 +182,7 @@ def simulate_sequence(n_shifts: int, duration_s: float | None, seed: int,
                 progress(base + done, total)
 
         summary = write_log(scenario, params, out / f"shift-{k + 1:0{width}d}.mcap",
-                            overwrite=overwrite, progress=step)
+                            machine=world, overwrite=overwrite, progress=step)
         summaries.append(summary)
         done_s += scenario.duration_s
         state = carry_over(state, scenario, summary.final_wear, params, settings)
