@@ -298,7 +298,7 @@ def _picks_figure(rows: list[dict[str, Any]], maint: list[str | None]) -> bytes:
 def _seam_figure(rows: list[dict[str, Any]]) -> bytes:
     plt = _plt()
     with plt.rc_context(_RC):
-        fig, ax = plt.subplots(figsize=(9, 3.5))
+        fig, ax = plt.subplots(figsize=(10, 3.5))
         x = np.arange(len(rows))
         roof = np.array([r["out_of_seam_roof_m"] for r in rows])
         floor = np.array([r["out_of_seam_floor_m"] for r in rows])
@@ -314,7 +314,7 @@ def _seam_figure(rows: list[dict[str, Any]]) -> bytes:
         ax.set_xticks(x, _labels(rows), rotation=30, ha="right")
         ax.set_ylabel("face cut out of seam [m]")
         ax.set_title("Out-of-seam cutting per shift (labels: share of the metres cut)")
-        ax.legend(loc="upper left")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
         return _png(fig)
 
 
