@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -48,6 +49,8 @@ def main() -> None:
         _run(["simulate", "--scenario", "shift", "--shifts", str(a.shifts), "--duration",
               a.duration, "--seed", str(a.seed), "-o", str(logs), "--quiet", "--force"])
     files = sorted(logs.glob("*.mcap"))
+    for d in ("single", "j1", "j2", "sched"):   # fresh batch directories: nothing skipped
+        shutil.rmtree(work / d, ignore_errors=True)
     times: dict[str, float] = {}
     singles = [_run(["report", str(f), "-o", str(work / "single" / f.stem), "-q",
                      "--force"]) for f in files]

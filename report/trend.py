@@ -381,10 +381,11 @@ def _page(rows: list[dict[str, Any]], figures: list[tuple[str, str]],
         trs.append("<tr>" + "".join(tds) + "</tr>")
     figs = "".join(f'<figure><img src="{html.escape(p)}" alt=""><figcaption>'
                    f"{html.escape(c)}</figcaption></figure>" for p, c in figures)
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:1em auto}"
+             "table{border-collapse:collapse;font-size:90%}"
+             "td,th{border:1px solid #ccc;padding:2px 6px}img{max-width:100%}")
     return ("<!doctype html><html><head><meta charset='utf-8'><title>shearer: trend over "
-            f"{len(rows)} shifts</title><style>body{{font-family:sans-serif;max-width:1100px;"
-            "margin:1em auto}}table{{border-collapse:collapse;font-size:90%}}td,th{{border:"
-            "1px solid #ccc;padding:2px 6px}}img{{max-width:100%}}</style></head><body>"
+            f"{len(rows)} shifts</title><style>{style}</style></head><body>"
             f"<h1>Trend over {len(rows)} shifts</h1><table><tr>"
             + "".join(f"<th>{h}</th>" for h in head) + "</tr>" + "".join(trs)
             + f"</table>{figs}<p>Tables: shifts.parquet, events.parquet.</p></body></html>")

@@ -203,6 +203,8 @@ def test_shift_and_event_tables(tmp_path: Path, tiny_logs: list[Path], demo_log:
     assert set(events.column("name").to_pylist()) == {"demo"}
     assert (events.schema.field("face_start_m").metadata or {})[b"unit"] == b"m"
     page = (out / "trend.html").read_text()
+    assert "{{" not in page and "}}" not in page
+    assert page.count("<tr>") == 3   # the header and one row per log
     for png in ("lost_picks.png", "out_of_seam.png", "specific_energy.png"):
         assert (out / "trend" / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"trend/{png}" in page
