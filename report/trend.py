@@ -299,6 +299,7 @@ def _seam_figure(rows: list[dict[str, Any]]) -> bytes:
     plt = _plt()
     with plt.rc_context(_RC):
         fig, ax = plt.subplots(figsize=(10, 3.5))
+        ax.set_axisbelow(True)
         x = np.arange(len(rows))
         roof = np.array([r["out_of_seam_roof_m"] for r in rows])
         floor = np.array([r["out_of_seam_floor_m"] for r in rows])
