@@ -220,6 +220,8 @@ class CuttingParams(_Section):
 class SeamParams(_Section):
     height: float = _p(doc="seam height [m]", within=SEAM_HEIGHT_RANGE)
     face_length: float = _p(doc="face length [m]", within=FACE_LENGTH_RANGE)
+    shield_pitch: float = _p(doc="shield (roof support) pitch along the face [m]")
+    shields: int = _p("count", "shields on the face, numbered from the maingate")
 
 
 @dataclass(frozen=True, slots=True)
@@ -288,6 +290,8 @@ class SensorParams(_Section):
     inclinometer_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
     strain_sd: float = _p(doc="[microstrain]")
     strain_rate: float = _p(doc="[Hz]", within=RATE_RANGE)
+    position_rate: float = _p(doc="shearer position system (maingate distance, shield) [Hz]",
+                              within=RATE_RANGE)
 
     @property
     def gyro_sd(self) -> float:

@@ -79,9 +79,14 @@ def _period(rate_hz: float, step_s: float, what: str) -> int:
 
 
 def channel_specs(params: ShearerParams, gains: np.ndarray,
-                  errors: SensorErrors | None = None) -> tuple[ChannelSpec, ...]:
+                  errors: SensorErrors | None = None,
+                  origin_m: float = 0.0) -> tuple[ChannelSpec, ...]:
     """The logged channels (data.md) for a machine with true strain gains ``gains`` and
-    transducer errors ``errors`` (None: perfect transducers)."""
+    transducer errors ``errors`` (None: perfect transducers).
+
+    ``origin_m``: the chassis' distance from the maingate where the log starts (the
+    scenario's start), to which the position system references the odometry.
+    """
     sn = params.sensors
     er = SensorErrors() if errors is None else errors
     t_amb = params.temperature.ambient
@@ -145,6 +150,15 @@ def channel_specs(params: ShearerParams, gains: np.ndarray,
                               + rng.normal(0.0, sn.haulage_force_sd, m)),
             "face_position_m": _c(rec, "odometry"),
         }
+
+    def position(rec: np.ndarray, _rng: np.random.Generator) -> Columns:
+        # A shearer position system as shield control reads it: the haulage odometry
+        # (with its slip) referenced to the maingate at the start, and the shield number
+        # that distance falls in. No noise of its own: it is the odometry, quantised.
+        dist = _c(rec, "odometry") + origin_m
+        shield = np.clip(np.floor(dist / params.seam.shield_pitch) + 1, 1,
+                         params.seam.shields)
+        return {"maingate_distance_m": dist, "shield": shield.astype(np.uint16)}
 
     def cutter(rec: np.ndarray, rng: np.random.Generator) -> Columns:
         m = rec.shape[0]
@@ -228,6 +242,8 @@ def channel_specs(params: ShearerParams, gains: np.ndarray,
                     _period(sn.ins_rate, dt, "INS"), 5, ins),
         ChannelSpec("/haulage", "shearer_msgs/msg/Haulage", "haulage",
                     _period(sn.haulage_rate, dt, "haulage"), 3, haulage),
+        ChannelSpec("/face_position", "shearer_msgs/msg/FacePosition", "face",
+                    _period(sn.position_rate, dt, "position"), 3, position),
         ChannelSpec("/cutter", "shearer_msgs/msg/Cutter", "cutter",
                     _period(sn.cutter_rate, dt, "cutter"), 7, cutter),
         ChannelSpec("/hydraulics", "shearer_msgs/msg/Hydraulics", "hydraulics",

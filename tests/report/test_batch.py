@@ -59,7 +59,7 @@ def _comparable(log_dir: Path) -> dict[str, object]:
         if p.is_file() and p.name != MANIFEST:
             out[str(p.relative_to(log_dir))] = p.read_bytes()
     doc = json.loads(out.pop("report.json"))  # type: ignore[arg-type]
-    doc.pop("timing_s")
+    doc.pop("timing_s", None)
     out["report.json"] = doc
     return out
 
@@ -281,9 +281,12 @@ def test_killed_and_resumed_gives_the_same_outputs(tmp_path: Path, tiny_logs: li
     """A `shearer batch` process killed (SIGKILL) at a moment, then run again: the same
     outputs as an uninterrupted batch."""
     logs = _logs_dir(tmp_path, tiny_logs[:2])
-    whole, out = tmp_path / "whole", tmp_path / "out"
+    out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    run_batch([logs], BatchOptions(out_dir=whole))
+    # the uninterrupted batch, in the same directory (the outputs name their paths)
+    run_batch([logs], BatchOptions(out_dir=out))
+    ref = {name: _comparable(out / name) for name in ("a", "b")}
+    shutil.rmtree(out)
     _kill_when(["batch", str(logs), "-o", str(out), "-j", "1", "-q"],
                lambda: MOMENTS[moment](out), env)
     assert not (out / "batch.json").exists(), "the batch ended before it was killed"
@@ -291,10 +294,4 @@ def test_killed_and_resumed_gives_the_same_outputs(tmp_path: Path, tiny_logs: li
     assert {o.outcome for o in resumed.outcomes} <= {"done", "skipped"}
     for name in ("a", "b"):
         _whole(out / name)
-        mine, ref = _comparable(out / name), _comparable(whole / name)
-        for doc, d in ((mine, out), (ref, whole)):   # paths name the batch directory
-            doc["report.json"] = json.loads(json.dumps(doc["report.json"]).replace(
-                str(d), "DIR"))
-            doc["report.html"] = doc["report.html"].replace(  # type: ignore[attr-defined]
-                str(d).encode(), b"DIR")
-        assert mine == ref, name
+        assert _comparable(out / name) == ref[name], name
