@@ -12,6 +12,7 @@ Usage (from the repository root, virtualenv active)::
     nice -n 5 python benchmarks/report_acceptance.py [--work-dir /tmp/shearer-acceptance]
         [--only shift12,demo21] [--resume] [--report-only | --reestimate] [--timing]
         [--demo-seeds 1,2,3 --plain-seeds 1,2,3 --shift-seeds 1,2,3,11]
+        [--machine N] [--ideal]
 
 ``--resume`` reuses the per-log scores already in the work directory (each log's score is
 saved there as soon as it is done: ``NAME.score.json``); the logs, estimates and reports
@@ -93,11 +94,13 @@ def _many_picks_params(work: Path) -> Any:
 
 
 def run_case(case: Case, work: Path, *, report_only: bool = False,
-             reestimate: bool = False) -> dict[str, Any]:
+             reestimate: bool = False, machine: int | None = None,
+             ideal: bool = False) -> dict[str, Any]:
     """Simulate, estimate, report one log; return its summary (with the score).
 
     ``report_only``: the log and the estimate of an earlier run are reused;
-    ``reestimate``: the log is reused and estimated again.
+    ``reestimate``: the log is reused and estimated again; ``machine``: the simulated
+    machine (None for the simulator's default); ``ideal``: the matched world.
     """
     from estimator.pipeline import EstimateOptions, estimate_log
     from model.params import load_params
@@ -111,7 +114,11 @@ def run_case(case: Case, work: Path, *, report_only: bool = False,
     if not report_only:
         if not reestimate:
             t = time.perf_counter()
-            simulate(case.scenario, case.duration_s, case.seed, params, log, overwrite=True)
+            world: dict[str, Any] = {"ideal": ideal}
+            if machine is not None:
+                world["machine"] = machine
+            simulate(case.scenario, case.duration_s, case.seed, params, log, overwrite=True,
+                     **world)
             times["simulate_s"] = time.perf_counter() - t
         t = time.perf_counter()
         est = estimate_log(log, work / f"{case.name}.estimate", params,
@@ -303,6 +310,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="estimate again from the logs in the work directory, then report")
     ap.add_argument("--timing", action="store_true", help="also time an 8-hour report")
     ap.add_argument("--no-cases", action="store_true", help="only --timing")
+    ap.add_argument("--machine", type=int, default=None,
+                    help="simulated machine (docs/machine.md; default: the simulator's)")
+    ap.add_argument("--ideal", action="store_true",
+                    help="simulate the ideal (matched) world instead of the honest one")
     for kind, default in (("demo", DEMO_SEEDS), ("plain", PLAIN_SEEDS), ("shift", SHIFT_SEEDS)):
         ap.add_argument(f"--{kind}-seeds", default=None,
                         help=f"comma-separated seeds instead of the evaluation set's "
@@ -323,7 +334,8 @@ def main(argv: list[str] | None = None) -> int:
             r = json.loads(saved.read_text())
         else:
             print(f"[{time.strftime('%H:%M:%S')}] {case.name} ...", flush=True)
-            r = run_case(case, work, report_only=args.report_only, reestimate=args.reestimate)
+            r = run_case(case, work, report_only=args.report_only, reestimate=args.reestimate,
+                         machine=args.machine, ideal=args.ideal)
             saved.write_text(json.dumps(r, indent=1))
             print(f"[{time.strftime('%H:%M:%S')}] {case.name} done {r['times']}", flush=True)
         results.append(r)
