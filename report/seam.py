@@ -110,9 +110,10 @@ class SeamSettings:
     #: Revolutions loaded below this share of the drum's median full-speed load in its
     #: role are not scored (nor baseline): the estimate's additive force errors (zeros
     #: of a few kN: docs/machine.md) over a light load move the ratios by ``e/L``, more
-    #: than rock does, and ``L`` ramps up as a drum enters the face. A sump-in's
-    #: revolutions carry 0.37-0.65 of it (5-95 % on the tuning shifts) [-].
-    min_load_share: float = 0.3
+    #: than rock does, and ``L`` ramps up from zero as a drum enters the face. A
+    #: sump-in's revolutions carry 0.37-0.65 of it (5-95 % on the tuning shifts); the
+    #: ramps below, at 0.2-0.35, gave false episodes there [-].
+    min_load_share: float = 0.35
     #: Relative load spread the baseline's slope of a ratio on the inverse load is
     #: shrunk with (:func:`_fit`): with the loads of a full-speed baseline (2-5 %
     #: spread) the slope stays near zero, in a sump-in whose load ramps up it follows
