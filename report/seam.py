@@ -114,11 +114,6 @@ class SeamSettings:
     #: sump-in's revolutions carry 0.37-0.65 of it (5-95 % on the tuning shifts); the
     #: ramps below, at 0.2-0.35, gave false episodes there [-].
     min_load_share: float = 0.35
-    #: Relative load spread the baseline's slope of a ratio on the inverse load is
-    #: shrunk with (:func:`_fit`): with the loads of a full-speed baseline (2-5 %
-    #: spread) the slope stays near zero, in a sump-in whose load ramps up it follows
-    #: ``e/L`` [-].
-    load_spread_prior: float = 0.03
 
 
 @dataclass(frozen=True, slots=True)
@@ -181,53 +176,18 @@ class _Role:
     values: deque[tuple[float, float, float]]
     pending: deque[tuple[str, int, float, float, float]]
     version: int = 0
-    cached: tuple[int, float, float, float, float, float, float, float] | None = None
+    cached: tuple[int, float, float, float, float, float] | None = None
 
-    def baseline(self, st: SeamSettings) -> _Ref:
-        """The baseline's fit (:func:`_fit`), recomputed every few new revolutions (the
+    def baseline(self, st: SeamSettings) -> tuple[float, float, float, float, float]:
+        """Median and scale of the baseline, recomputed every few new revolutions (the
         baseline spans :attr:`SeamSettings.baseline_revs`; a lag of a few is nothing)."""
         if self.cached is None or self.version - self.cached[0] >= _REFRESH:
-            self.cached = (self.version, *_fit(np.asarray(self.values), st))
+            arr = np.asarray(self.values)
+            bx, by, bl = np.median(arr, axis=0)
+            sx = max(1.4826 * float(np.median(np.abs(arr[:, 0] - bx))), st.min_scale)
+            sy = max(1.4826 * float(np.median(np.abs(arr[:, 1] - by))), st.min_scale)
+            self.cached = (self.version, float(bx), float(by), float(bl), sx, sy)
         return self.cached[1:]
-
-
-#: A baseline: ratio medians (at its median load), median load, scales, load slopes.
-_Ref = tuple[float, float, float, float, float, float, float]
-
-
-def _fit(arr: NDArray[np.float64], st: SeamSettings) -> _Ref:
-    r"""Median, scale and load slope of a baseline's ratios (rows ``x, y, load``).
-
-    A drum force's additive error ``e`` (a transducer or strain zero drifting as the
-    machine warms, skid friction the parameter file does not know) makes a ratio
-    :math:`b + e/\bar L`: it moves with the load, most where the load is light and
-    ramps up (a drum entering the face). So each ratio is fitted as :math:`c + g\,u`,
-    :math:`u = \bar L_0/\bar L - 1` (:math:`\bar L_0` the median load, so
-    :math:`g = e/\bar L_0`), ``g`` shrunk towards zero as if the loads spread by
-    :attr:`SeamSettings.load_spread_prior` more (a baseline of even loads cannot tell
-    ``e``); the scale is the residuals' robust deviation, floored at
-    :attr:`SeamSettings.min_scale`. :func:`_at` gives the ratios expected at a load.
-    """
-    bl = float(np.median(arr[:, 2]))
-    u = bl / arr[:, 2] - 1.0
-    u = u - float(np.median(u))
-    den = float(np.sum(u * u)) + arr.shape[0] * st.load_spread_prior ** 2
-    fit = []
-    for c in (0, 1):
-        col = arr[:, c]
-        g = float(np.sum(u * (col - np.median(col)))) / den
-        res = col - g * u
-        mid = float(np.median(res))
-        fit.append((mid, max(1.4826 * float(np.median(np.abs(res - mid))), st.min_scale), g))
-    (bx, sx, gx), (by, sy, gy) = fit
-    return (bx, by, bl, sx, sy, gx, gy)
-
-
-def _at(ref: _Ref, load: float) -> tuple[float, float, float, float, float]:
-    """The baseline's ratios expected at ``load`` (x, y, median load, scales)."""
-    bx, by, bl, sx, sy, gx, gy = ref
-    u = bl / load - 1.0 if load > 0 else 0.0
-    return (bx + gx * u, by + gy * u, bl, sx, sy)
 
 
 _REFRESH = 3
@@ -297,11 +257,10 @@ def detect_out_of_seam(
                            ds.on, st)
         if refs:
             sgn = rock_sign(lead)
-            bx, by, bl, sx, sy = min((_at(ref, li) for ref in refs),
-                                     key=lambda ref: _change(yi, ref, sgn))
+            bx, by, bl, sx, sy = min(refs, key=lambda ref: _change(xi, yi, ref, sgn, key[2]))
             a = (xi - bx) / sx
             v = (yi - by) / sy
-            score[drum][i] = max(sgn * v, 0.0)
+            score[drum][i] = max(sgn * v, 0.0) if a > 0 or not key[2] else 0.0
             dxs[drum][i] = xi - bx
             dys[drum][i] = yi - by
             dls[drum][i] = li / bl - 1.0 if bl > 0 else 0.0
@@ -321,7 +280,8 @@ def detect_out_of_seam(
             ds.slow_edge.append(edge)
             k = len(ds.slow_dev)
             mv = sum(p[1] for p in ds.slow_dev) / k
-            sm = max(sm, math.sqrt(k) * max(rock_sign(lead) * mv, 0.0))
+            ma = sum(p[0] for p in ds.slow_dev) / k
+            sm = max(sm, math.sqrt(k) * max(rock_sign(lead) * mv, 0.0) if ma > 0 else 0.0)
         else:
             ds.slow_dev.clear()
             ds.slow_rev.clear()
@@ -411,15 +371,17 @@ def _scored(ro: RevolutionRoles, f: SeamFeatures, st: SeamSettings) -> NDArray[n
     return out
 
 
-def _change(y: float, ref: tuple[float, float, float, float, float], sgn: float) -> float:
-    """The score of ``y`` against a baseline (median and scale): its standardised change
-    the way rock moves it (``sgn``, :func:`rock_sign`), zero the other way."""
-    return max(sgn * (y - ref[1]) / ref[4], 0.0)
+def _change(x: float, y: float, ref: tuple[float, float, float, float, float],
+            sgn: float, slow: bool) -> float:
+    """The score of ``(x, y)`` against a baseline (median and scale): the standardised
+    change of ``y`` the way rock moves it (``sgn``, :func:`rock_sign`), zero the other
+    way and, in a sump-in (``slow``), unless ``x`` rose too."""
+    return max(sgn * (y - ref[1]) / ref[4], 0.0) if x > ref[0] or not slow else 0.0
 
 
 def _references(base: dict[tuple[str, bool, bool], _Role], key: tuple[str, bool, bool],
                 sump_pass: int | None, pass_now: int, in_episode: bool,
-                st: SeamSettings) -> list[_Ref]:
+                st: SeamSettings) -> list[tuple[float, float, float, float, float]]:
     """The baselines a revolution is scored against (median and scale of each).
 
     The drum's own baseline of its role once it holds :attr:`SeamSettings.min_baseline_revs`
@@ -446,8 +408,8 @@ def _references(base: dict[tuple[str, bool, bool], _Role], key: tuple[str, bool,
     out = []
     for other in stand:
         if len(other.values) >= st.min_baseline_revs:
-            bx, by, bl, sx, sy, gx, gy = other.baseline(st)
-            out.append((bx, by, bl, max(sx, st.carry_scale), max(sy, st.carry_scale), gx, gy))
+            bx, by, bl, sx, sy = other.baseline(st)
+            out.append((bx, by, bl, max(sx, st.carry_scale), max(sy, st.carry_scale)))
     return out
 
 
@@ -487,7 +449,6 @@ def _rock_from_the_start(drum: str, r: Revolutions, ro: RevolutionRoles, f: Seam
         lead = bool(ro.leading[idx[0]])
         contact = contact_of(lead)
         rx, ry = rock_direction(lead, contact)
-        sgn = rock_sign(lead)
         vals: deque[tuple[float, float, float]] = deque(maxlen=st.baseline_revs)
         pending: deque[int] = deque()
         recent: deque[float] = deque(maxlen=SLOW_REVS)
@@ -500,9 +461,15 @@ def _rock_from_the_start(drum: str, r: Revolutions, ro: RevolutionRoles, f: Seam
         for k in idx[::-1]:
             sm = 0.0
             if len(vals) >= st.min_baseline_revs:
-                bx, by, bl, _, sy = _at(_fit(np.asarray(vals), st), float(f.load_n[k]))
-                scale = max(sy, st.backward_scale)
-                recent.append(sgn * (f.y[k] - by) / scale)
+                arr = np.asarray(vals)
+                bx, by, bl = np.median(arr, axis=0)
+                ux, uy = rx - bx, ry - by
+                norm = math.hypot(ux, uy)
+                ux, uy = ux / norm, uy / norm
+                proj = (arr[:, 0] - bx) * ux + (arr[:, 1] - by) * uy
+                scale = max(1.4826 * float(np.median(np.abs(proj - np.median(proj)))),
+                            st.backward_scale)
+                recent.append(((f.x[k] - bx) * ux + (f.y[k] - by) * uy) / scale)
                 sm = math.sqrt(len(recent)) * sum(recent) / len(recent)
                 edge = sum(list(recent)[-st.smooth_revs:]) / min(len(recent), st.smooth_revs)
                 run_from = -1 if edge <= st.off_score else (int(k) if run_from < 0 else run_from)

@@ -98,7 +98,7 @@ def test_stricter_threshold_misses_a_shallow_episode() -> None:
     rng = np.random.default_rng(24)
     n = 600
     r, ro = _drum("right", n, True)
-    feats = {"right": _features(rng, n, True, [(300, 330, "roof", 0.05)])}
+    feats = {"right": _features(rng, n, True, [(300, 330, "roof", 0.08)])}
     assert len(detect_out_of_seam({"right": r}, {"right": ro}, feats)[0]) == 1
     strict = SeamSettings(on_score=40.0)
     assert detect_out_of_seam({"right": r}, {"right": ro}, feats, settings=strict)[0] == []
