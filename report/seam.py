@@ -25,9 +25,17 @@ sign of the change in vertical force tells roof from floor (physics.md).
 The detector compares each cutting revolution's :math:`(x, y)` with the drum role's
 running baseline: the median of the last :attr:`SeamSettings.baseline_revs` clean
 revolutions of that role, a guard of :attr:`SeamSettings.guard_revs` before it, scaled by
-their median absolute deviation (floored at :attr:`SeamSettings.min_scale`). The score
-:math:`s = \sqrt{a^2 + v^2}` (``a``, ``v`` the standardised changes of ``x``, ``y``,
-counted only when ``a`` > 0), smoothed over :attr:`SeamSettings.smooth_revs`
+their median absolute deviation (floored at :attr:`SeamSettings.min_scale`). The leading
+drum's top goes to the roof, the trailing drum's bottom to the floor, so each role meets
+one rock only (:func:`contact_of`) and rock moves ``y`` one way only (:func:`rock_sign`):
+the score is the standardised change ``v`` of ``y`` that way, :math:`s = \max(\pm v, 0)`
+(in a sump-in only where ``x`` rose too: its first lines stray with ``y`` the rock's way
+and ``x`` the other). ``x`` does not enter the score's size: the estimate's ``F_x``
+carries the skid friction the parameter file does not know, an additive error that
+drifts along the face and moves ``x`` by :math:`e/\bar L` as much as rock does
+(docs/report.md). Revolutions loaded below :attr:`SeamSettings.min_load_share` of the
+role's full-speed load are not scored at all. The score,
+smoothed over :attr:`SeamSettings.smooth_revs`
 revolutions, switches an episode on above :attr:`SeamSettings.on_score` and off after
 :attr:`SeamSettings.off_revs` revolutions below :attr:`SeamSettings.off_score`
 (hysteresis); its start and end are the first and last revolutions above the lower
