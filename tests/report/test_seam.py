@@ -311,3 +311,37 @@ def test_first_lines_straying_in_coal_are_no_rock() -> None:
             r, ro, f = _sump_in(rng, 300, False, stray, None)
             assert detect_out_of_seam({"left": r}, {"left": ro}, {"left": f})[0] == [], \
                 (seed, stray)
+
+
+def test_a_drifting_horizontal_force_error_is_no_rock() -> None:
+    # The honest world's F_x carries skid friction the estimator does not know: x moves
+    # by 0.05-0.1 within a few hundred revolutions (docs/report.md, issue 16). That is no
+    # rock; a roof band (y down) in the same drift still is.
+    rng = np.random.default_rng(26)
+    n = 3000
+    r, ro = _drum("right", n, True)
+    f = _features(rng, n, True, [(2000, 2040, "roof", 0.15)])
+    drift = 0.1 * np.sin(np.arange(n) * 2 * np.pi / 400.0)
+    f.x[:] = f.x + drift
+    found, _ = detect_out_of_seam({"right": r}, {"right": ro}, {"right": f})
+    assert [(e.contact, abs(e.first_rev - 2000) <= 2, abs(e.last_rev - 2039) <= 3)
+            for e in found] == [("roof", True, True)]
+
+
+def test_light_revolutions_are_not_scored() -> None:
+    # A drum entering the face: its load ramps up from zero and an additive force error
+    # e moves y by e/L. Revolutions under min_load_share of the role's full-speed load
+    # are not scored, whatever their ratios.
+    rng = np.random.default_rng(27)
+    n = 800
+    r, ro = _drum("left", n, False)
+    f = _features(rng, n, False, [])
+    light = slice(300, 400)
+    f.load_n[light] = 0.2 * float(np.median(f.load_n))
+    f.y[light] = f.y[light] + 0.3                 # floor-like, from e/L alone
+    found, score = detect_out_of_seam({"left": r}, {"left": ro}, {"left": f})
+    assert found == []
+    assert np.isnan(score["left"][light]).all()
+    everything = SeamSettings(min_load_share=0.0)
+    assert len(detect_out_of_seam({"left": r}, {"left": ro}, {"left": f},
+                                  settings=everything)[0]) == 1
