@@ -25,9 +25,17 @@ sign of the change in vertical force tells roof from floor (physics.md).
 The detector compares each cutting revolution's :math:`(x, y)` with the drum role's
 running baseline: the median of the last :attr:`SeamSettings.baseline_revs` clean
 revolutions of that role, a guard of :attr:`SeamSettings.guard_revs` before it, scaled by
-their median absolute deviation (floored at :attr:`SeamSettings.min_scale`). The score
-:math:`s = \sqrt{a^2 + v^2}` (``a``, ``v`` the standardised changes of ``x``, ``y``,
-counted only when ``a`` > 0), smoothed over :attr:`SeamSettings.smooth_revs`
+their median absolute deviation (floored at :attr:`SeamSettings.min_scale`). The leading
+drum's top goes to the roof, the trailing drum's bottom to the floor, so each role meets
+one rock only (:func:`contact_of`) and rock moves ``y`` one way only (:func:`rock_sign`):
+the score is the standardised change ``v`` of ``y`` that way, :math:`s = \max(\pm v, 0)`
+(in a sump-in only where ``x`` rose too: its first lines stray with ``y`` the rock's way
+and ``x`` the other). ``x`` does not enter the score's size: the estimate's ``F_x``
+carries the skid friction the parameter file does not know, an additive error that
+drifts along the face and moves ``x`` by :math:`e/\bar L` as much as rock does
+(docs/report.md). Revolutions loaded below :attr:`SeamSettings.min_load_share` of the
+role's full-speed load are not scored at all. The score,
+smoothed over :attr:`SeamSettings.smooth_revs`
 revolutions, switches an episode on above :attr:`SeamSettings.on_score` and off after
 :attr:`SeamSettings.off_revs` revolutions below :attr:`SeamSettings.off_score`
 (hysteresis); its start and end are the first and last revolutions above the lower
@@ -107,6 +115,13 @@ class SeamSettings:
     #: from the later ones by up to 0.05 across it on the tuning and development shifts,
     #: rock of 0.16-0.30 m moved them by 0.27 along it [-].
     backward_scale: float = 0.03
+    #: Revolutions loaded below this share of the drum's median full-speed load in its
+    #: role are not scored (nor baseline): the estimate's additive force errors (zeros
+    #: of a few kN: docs/machine.md) over a light load move the ratios by ``e/L``, more
+    #: than rock does, and ``L`` ramps up from zero as a drum enters the face. A
+    #: sump-in's revolutions carry 0.37-0.65 of it (5-95 % on the tuning shifts); the
+    #: ramps below, at 0.2-0.35, gave false episodes there [-].
+    min_load_share: float = 0.35
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,6 +158,17 @@ def seam_features(revs: Revolutions, roles: RevolutionRoles,
         x = np.where(L > 0, roles.direction * revs.mean["F_x"] / L, np.nan)
         y = np.where(L > 0, revs.mean["F_y"] / L, np.nan)
     return SeamFeatures(x, y, L)
+
+
+def contact_of(leading: bool) -> str:
+    """The rock a drum can meet in its role: the leading drum cuts the top of the seam
+    (its top goes to the roof), the trailing one the bottom (its bottom to the floor)."""
+    return "roof" if leading else "floor"
+
+
+def rock_sign(leading: bool) -> float:
+    """The sign of the change rock makes in ``y``: down for the roof, up for the floor."""
+    return -1.0 if leading else 1.0
 
 
 def rock_direction(leading: bool, contact: str) -> tuple[float, float]:
@@ -196,8 +222,7 @@ def detect_out_of_seam(
     rows: list[tuple[int, str, int]] = []
     for drum, r in revs.items():
         rows += [(int(r.t_mid_ns[i]), drum, int(i))
-                 for i in np.flatnonzero(roles[drum].even_speed
-                                         & np.isfinite(features[drum].x))]
+                 for i in np.flatnonzero(_scored(roles[drum], features[drum], st))]
     rows.sort()
     # a sump-in (slow, light, part of the web) cuts with other force ratios than full
     # speed: a baseline of its own
@@ -239,14 +264,15 @@ def detect_out_of_seam(
         refs = _references(base, key, pass_of.get((drum, lead, True)), int(ro.pass_index[i]),
                            ds.on, st)
         if refs:
-            bx, by, bl, sx, sy = min(refs, key=lambda ref: _change(xi, yi, ref))
+            sgn = rock_sign(lead)
+            bx, by, bl, sx, sy = min(refs, key=lambda ref: _change(xi, yi, ref, sgn, key[2]))
             a = (xi - bx) / sx
             v = (yi - by) / sy
-            score[drum][i] = math.hypot(a, v) if a > 0 else 0.0
+            score[drum][i] = max(sgn * v, 0.0) if a > 0 or not key[2] else 0.0
             dxs[drum][i] = xi - bx
             dys[drum][i] = yi - by
             dls[drum][i] = li / bl - 1.0 if bl > 0 else 0.0
-            rx, ry = rock_direction(lead, "roof" if v < 0 else "floor")
+            rx, ry = rock_direction(lead, contact_of(lead))
             qx, qy = rx - xi, ry - yi
             rhos[drum][i] = max(0.0, ((xi - bx) * qx + (yi - by) * qy)
                                 / max(qx * qx + qy * qy, 1e-9))
@@ -261,9 +287,9 @@ def detect_out_of_seam(
             ds.slow_rev.append(i)
             ds.slow_edge.append(edge)
             k = len(ds.slow_dev)
-            ma = sum(p[0] for p in ds.slow_dev) / k
             mv = sum(p[1] for p in ds.slow_dev) / k
-            sm = max(sm, math.sqrt(k) * math.hypot(ma, mv) if ma > 0 else 0.0)
+            ma = sum(p[0] for p in ds.slow_dev) / k
+            sm = max(sm, math.sqrt(k) * max(rock_sign(lead) * mv, 0.0) if ma > 0 else 0.0)
         else:
             ds.slow_dev.clear()
             ds.slow_rev.clear()
@@ -337,11 +363,28 @@ def detect_out_of_seam(
     return episodes, smooth
 
 
-def _change(x: float, y: float, ref: tuple[float, float, float, float, float]) -> float:
-    """The score of ``(x, y)`` against a baseline (median and scale): the length of the
-    standardised change, zero unless ``x`` rose."""
-    a, v = (x - ref[0]) / ref[3], (y - ref[1]) / ref[4]
-    return math.hypot(a, v) if a > 0 else 0.0
+def _scored(ro: RevolutionRoles, f: SeamFeatures, st: SeamSettings) -> NDArray[np.bool_]:
+    """The revolutions the detector scores: at an even drum speed, with finite ratios,
+    and loaded at least :attr:`SeamSettings.min_load_share` of the drum's median
+    full-speed load in its role (over the log)."""
+    ok = ro.even_speed & np.isfinite(f.x)
+    out = ok.copy()
+    for lead in (True, False):
+        role = ok & (ro.leading == lead)
+        full = role & ~ro.slow
+        if not full.any():
+            continue
+        floor = st.min_load_share * float(np.median(f.load_n[full]))
+        out &= ~role | (f.load_n >= floor)
+    return out
+
+
+def _change(x: float, y: float, ref: tuple[float, float, float, float, float],
+            sgn: float, slow: bool) -> float:
+    """The score of ``(x, y)`` against a baseline (median and scale): the standardised
+    change of ``y`` the way rock moves it (``sgn``, :func:`rock_sign`), zero the other
+    way and, in a sump-in (``slow``), unless ``x`` rose too."""
+    return max(sgn * (y - ref[1]) / ref[4], 0.0) if x > ref[0] or not slow else 0.0
 
 
 def _references(base: dict[tuple[str, bool, bool], _Role], key: tuple[str, bool, bool],
@@ -405,14 +448,14 @@ def _rock_from_the_start(drum: str, r: Revolutions, ro: RevolutionRoles, f: Seam
     episode are the backward ones. Returns ``found`` with the drum's episodes so
     amended.
     """
-    cut = ro.slow & ro.even_speed & np.isfinite(f.x) & (ro.pass_index >= 0)
+    cut = ro.slow & _scored(ro, f, st) & (ro.pass_index >= 0)
     out = list(found)
     for p in np.unique(ro.pass_index[cut]):
         idx = np.flatnonzero(cut & (ro.pass_index == p))
         if idx.size < 2 * st.min_baseline_revs:
             continue
         lead = bool(ro.leading[idx[0]])
-        contact = "roof" if lead else "floor"
+        contact = contact_of(lead)
         rx, ry = rock_direction(lead, contact)
         vals: deque[tuple[float, float, float]] = deque(maxlen=st.baseline_revs)
         pending: deque[int] = deque()
