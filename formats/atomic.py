@@ -190,6 +190,17 @@ class AtomicOutput:
         self._forget()
 
 
+def write_atomic(path: str | os.PathLike[str], data: bytes, *, overwrite: bool = True) -> None:
+    """Write ``data`` to ``path`` through an :class:`AtomicOutput`: whole or not at all."""
+    out = AtomicOutput(Path(path), overwrite=overwrite)
+    try:
+        out.file.write(data)
+        out.commit()
+    except BaseException:
+        out.discard()
+        raise
+
+
 def _sync_directory(directory: Path) -> None:
     with contextlib.suppress(OSError):
         dir_fd = os.open(directory, os.O_RDONLY)

@@ -325,15 +325,9 @@ def _outcome_of_code(code: int) -> str:
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
-    from formats.atomic import AtomicOutput
+    from formats.atomic import write_atomic
 
-    out = AtomicOutput(path, overwrite=True)
-    try:
-        out.file.write(data)
-        out.commit()
-    except BaseException:
-        out.discard()
-        raise
+    write_atomic(path, data)
 
 
 def _clear_unfinished(log_dir: Path) -> None:

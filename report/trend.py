@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from .figures import _plt, _png
+
 __all__ = ["SHIFT_COLUMNS", "ShiftEntry", "shift_rows", "write_set_outputs"]
 
 DRUMS = ("left", "right")
@@ -204,20 +206,6 @@ def _parquet_bytes(table: Any) -> bytes:
     return buf.getvalue()
 
 
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _png(fig: Any) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    _plt().close(fig)
-    return buf.getvalue()
 
 
 _RC = {"font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "legend.fontsize": 9,
@@ -399,16 +387,7 @@ def write_set_outputs(out_dir: Path, entries: Sequence[ShiftEntry], *,
     ``entries`` are the logs with finished outputs; a log whose report cannot be read is
     left out with a warning. Returns the files written and the warnings.
     """
-    from formats.atomic import AtomicOutput
-
-    def put(path: Path, data: bytes) -> None:
-        out = AtomicOutput(path, overwrite=True)
-        try:
-            out.file.write(data)
-            out.commit()
-        except BaseException:
-            out.discard()
-            raise
+    from formats.atomic import write_atomic as put
 
     warnings: list[str] = []
     good: list[ShiftEntry] = []
