@@ -434,10 +434,11 @@ def _consider_items(params: ShearerParams, options: EstimateOptions) -> list[Con
 
 def silences(times: TimeAudit, grid: Grid) -> list[tuple[int, int]]:
     """Step ranges ``[a, b)`` of ``grid`` inside which every channel is silent for longer
-    than :data:`BRIDGE_S` (from each channel's dropouts, :mod:`estimator.timebase`)."""
+    than :data:`BRIDGE_S`: each channel's dropouts and the stretches of a clock set back
+    whose samples are left out (:mod:`estimator.timebase`), common to all channels."""
     spans: list[tuple[int, int]] | None = None
     for ch in times.channels.values():
-        mine = [(d.start_ns, d.end_ns) for d in ch.dropouts]
+        mine = _merged([(d.start_ns, d.end_ns) for d in (*ch.dropouts, *ch.overlaps)])
         if spans is None:
             spans = mine
             continue
@@ -451,6 +452,17 @@ def silences(times: TimeAudit, grid: Grid) -> list[tuple[int, int]]:
         kb = min(grid.n_steps, math.ceil((b_ns - grid.t0_ns) / (grid.dt * 1e9)))
         if kb > ka:
             out.append((ka, kb))
+    return out
+
+
+def _merged(spans: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Overlapping or touching intervals joined."""
+    out: list[tuple[int, int]] = []
+    for a, b in sorted(spans):
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
     return out
 
 

@@ -78,3 +78,22 @@ def test_a_silence_within_the_bridge_is_predicted_across(shearer: Invoke, long_s
     table = pq.read_table(tmp_path / "est.parquet")
     assert np.isfinite(table.column("F_nl").to_numpy()).all()
     assert json.loads(pq.read_schema(tmp_path / "est.parquet").metadata[b"restarts"]) == []
+
+
+def test_a_clock_set_back_by_10_s_drops_the_overlap_and_restarts(
+        shearer: Invoke, long_span: Span, tmp_path: Path) -> None:
+    # the 10 s recorded twice are dropped (data lost: exit 4); what is left around them
+    # is a silence beyond the bridge, so the estimate restarts after it
+    def set_back(s: Span) -> None:
+        for cols in s.values():
+            t = cols["log_time_ns"]
+            cols["log_time_ns"] = np.where(t >= T0_NS + 25 * S, t - 10 * S, t)
+
+    log = write(tmp_path / "back.mcap", variant(long_span, set_back))
+    r = estimate(shearer, log, tmp_path / "est", code=4)
+    assert any("time went backwards" in w for w in warnings(r))
+    assert any("started again from its prior" in w for w in warnings(r))
+    table = pq.read_table(tmp_path / "est.parquet")
+    t = (table.column("log_time_ns").to_numpy() - T0_NS) / S
+    f = table.column("F_nl").to_numpy()
+    assert np.isfinite(f[t > 32]).all() and np.isfinite(f[t < 14]).all()
