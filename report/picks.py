@@ -59,7 +59,7 @@ ComplexArray = NDArray[np.complex128]
 
 @dataclass(frozen=True, slots=True)
 class PickSettings:
-    """Thresholds of the pick-failure detector (chosen on tuning seeds; docs/report.md)."""
+    """Thresholds of the pick-failure detector (chosen on the tuning logs of docs/report.md)."""
 
     #: GLR threshold h: the false-alarm probability of one test is exp(-h).
     glr_threshold: float = 22.0
@@ -218,7 +218,7 @@ def _role_masks(roles: RevolutionRoles) -> Iterator[tuple[NDArray[np.bool_], flo
                 yield m, float(direction), lead
 
 
-#: Systematic error of the order-3 phase of a lost pick's step [rad] (tuning seeds:
+#: Systematic error of the order-3 phase of a lost pick's step [rad] (tuning logs,
 #: 0.27 rad rms over 17 losses).
 ANGLE3_SD_RAD = 0.3
 #: Uncertainty of the order-3 imbalance level across a change of drum role [share of

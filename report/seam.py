@@ -78,7 +78,7 @@ SLOW_REVS = 9
 
 @dataclass(frozen=True, slots=True)
 class SeamSettings:
-    """Thresholds of the out-of-seam detector (chosen on tuning seeds; docs/report.md)."""
+    """Thresholds of the out-of-seam detector (chosen on the tuning logs of docs/report.md)."""
 
     baseline_revs: int = 60
     guard_revs: int = 6
@@ -108,7 +108,7 @@ class SeamSettings:
     #: in its role (its first pass in the role), used only to carry on an open episode:
     #: the other drum's baseline of the role and the drum's own sump-in baseline of the
     #: pass. A drum's sump-in ratios sit at most 0.042 from its full-speed ones on the
-    #: tuning seeds (a score of 2 at this scale), a 0.13 m band moves them by 0.15 [-].
+    #: tuning logs (a score of 2 at this scale), a 0.13 m band moves them by 0.15 [-].
     carry_scale: float = 0.03
     #: Least scale, along the rock's direction, of a sump-in's baseline learned
     #: backwards in time (:func:`_rock_from_the_start`): the first lines' ratios stray

@@ -40,7 +40,7 @@ the torque's once-per-revolution coefficient by 9.8 % of the mean torque.
 
 The chip law puts the centre of a pick's load at the travel direction; the coal's
 layering (hardness by height) can move it by a few degrees, which is the systematic
-part of the angle error (:data:`ANGLE_SD_RAD`, measured on the tuning seeds).
+part of the angle error (:data:`ANGLE_SD_RAD`, on the tuning logs of docs/report.md).
 """
 
 from __future__ import annotations
@@ -93,7 +93,7 @@ def templates(params: ShearerParams, *, drum: str, direction: float, leading: bo
     partner's load at twice the feed less both picks' loads at the feed), not as
     :math:`q(\psi + \pi) - q(\psi)`; the plain chip law of the module docstring is the
     limit of no edge force and no breakout (``S_1^T = -d\,\pi/2`` for the leading
-    drum). On the tuning seeds' logs the plain law put the imbalance of the trailing
+    drum). On the tuning logs (docs/report.md) the plain law put the imbalance of the trailing
     drum at 0.85 of its lost picks' share, 0.12 rad off their angle, and of the leading
     drum at 0.96.
 

@@ -218,7 +218,7 @@ def test_inputs_that_are_not_files_are_refused_unread(shearer: Invoke, healthy_l
     else:
         path = Path("/dev/zero")
         if not path.exists():
-            pytest.skip("no /dev/zero")
+            pytest.skip("this system has no /dev/zero to refuse as an input")
     out = tmp_path / "e"
     for option in ("--params", "--calibration"):
         r = estimate(shearer, healthy_log, out, option, path, code=3)
