@@ -325,9 +325,7 @@ def estimate_log(
     dropped, gated, damage, grid = run.dropped, run.gated, run.damage, run.grid
     result.dropped_nan = dropped
     result.input_spikes = run.rejected
-    result.restarts = ([] if run.times is None else
-                       [(b - a) * grid.dt for a, b in silences(run.times, grid)
-                        if b < grid.n_steps])
+    result.restarts = [(b - a) * grid.dt for a, b in run.silences if b < grid.n_steps]
     result.gated = gated
     result.damaged = None if damage is None else str(damage)
     result.nominal_gains = options.strain_gains is None
@@ -355,8 +353,7 @@ def _audit_metadata(run: EngineRun) -> dict[str, str]:
     meta["input_spikes"] = json.dumps(run.rejected)
     meta["restarts"] = json.dumps([
         {"time_ns": int(run.grid.time_ns(b)), "after_silence_s": round((b - a) * run.grid.dt, 3)}
-        for a, b in (silences(run.times, run.grid) if run.times is not None else [])
-        if b < run.grid.n_steps])
+        for a, b in run.silences if b < run.grid.n_steps])
     return meta
 
 
@@ -380,6 +377,8 @@ class EngineRun:
     consider: np.ndarray | None = None
     #: input samples rejected as spikes and bridged, per channel (estimator.problem)
     rejected: dict[str, int] = field(default_factory=dict)
+    #: step ranges [a, b) of the long silences after which the estimate restarted
+    silences: list[tuple[int, int]] = field(default_factory=list)
 
 
 def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOptions, *,
@@ -404,18 +403,19 @@ def run_engine(reader: LogReader, params: ShearerParams, options: EstimateOption
         if progress:
             progress(done / of, total)
 
+    quiet = silences(times, grid)
     filtered, smoothed, dropped, gated_count, rejected = _segmented_pass(
-        reader, times, data, grid, params, options, gains, None, main_progress)
+        reader, times, data, grid, quiet, params, options, gains, None, main_progress)
     gated = {GROUPS[g].topic: int(c) for g, c in enumerate(gated_count) if c}
     run = EngineRun(grid, gains, filtered, smoothed, dropped, gated, reader.damage, times,
-                    nis_divergence(filtered, grid), rejected=rejected)
+                    nis_divergence(filtered, grid), rejected=rejected, silences=quiet)
     if n_consider:
         def consider_progress(done: float, of: float) -> None:
             if progress:
                 progress(1.0 + (total - 1.0) * done / of, total)
 
-        run.consider = _consider_sd(reader, times, data, grid, params, options, gains,
-                                    consider_progress)
+        run.consider = _consider_sd(reader, times, data, grid, quiet, params, options,
+                                    gains, consider_progress)
         for out in (*filtered, *smoothed):
             c = run.consider[out.k0:out.k1]
             out.sigma[...] = np.sqrt(out.sigma ** 2 + c ** 2)
@@ -467,16 +467,16 @@ def _merged(spans: list[tuple[int, int]]) -> list[tuple[int, int]]:
 
 
 def _segmented_pass(reader: LogReader, times: TimeAudit,
-                    data: dict[str, ChannelData] | None, grid: Grid, params: ShearerParams,
+                    data: dict[str, ChannelData] | None, grid: Grid,
+                    quiet: list[tuple[int, int]], params: ShearerParams,
                     options: EstimateOptions, gains: tuple[float, ...],
                     transform: Callable[[dict[str, dict[str, np.ndarray]]], None] | None,
                     progress: ProgressFn | None,
                     ) -> tuple[list[ChunkOutput], list[ChunkOutput], dict[str, int],
                                np.ndarray, dict[str, int]]:
-    """:func:`_pass` over the stretches between the log's long silences (:func:`silences`),
-    each from the prior, as one output on ``grid``: the silent steps hold NaN forces and
-    no measurement rows (prediction-only steps, the ``gap`` column)."""
-    quiet = silences(times, grid)
+    """:func:`_pass` over the stretches between the log's long silences ``quiet``
+    (:func:`silences`), each from the prior, as one output on ``grid``: the silent steps
+    hold NaN forces and no measurement rows (prediction-only steps, the ``gap`` column)."""
     if not quiet:
         return _pass(reader, times, data, grid, params, options, gains, transform, progress)
     bounds, k = [], 0
@@ -587,7 +587,8 @@ def _pass(reader: LogReader, times: TimeAudit, data: dict[str, ChannelData] | No
 
 
 def _consider_sd(reader: LogReader, times: TimeAudit, data: dict[str, ChannelData] | None,
-                 grid: Grid, params: ShearerParams, options: EstimateOptions,
+                 grid: Grid, quiet: list[tuple[int, int]], params: ShearerParams,
+                 options: EstimateOptions,
                  gains: tuple[float, ...], progress: ProgressFn | None) -> np.ndarray:
     """The consider sd of each force at each step of ``grid`` (n_steps, 8):
     :mod:`estimator.consider`'s sensitivity runs, differenced."""
@@ -597,7 +598,7 @@ def _consider_sd(reader: LogReader, times: TimeAudit, data: dict[str, ChannelDat
     def forces(p: ShearerParams,
                transform: Callable[[dict[str, dict[str, np.ndarray]]], None] | None
                ) -> np.ndarray:
-        outs = _segmented_pass(reader, times, data, grid, p, opts, gains, transform,
+        outs = _segmented_pass(reader, times, data, grid, quiet, p, opts, gains, transform,
                                None)[0]
         return np.concatenate([o.forces for o in outs])
 
